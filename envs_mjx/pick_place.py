@@ -1,0 +1,112 @@
+"""Pick and place: grasp a 5 cm cube on the table and bring it to a goal in the air.
+
+Paper defaults T = 50, k = 7, eps = 0.05; as released, 7 x 7 = 49 steps are used (horizon 49)
+and eps was 0.10 (pass `distance_threshold=0.10` for the released threshold).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, ClassVar
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from mujoco import mjx
+
+from envs_mjx import gripper
+from envs_mjx.base import State
+from envs_mjx.manipulation import ManipulationConfig, ManipulationEnv, sample_far, table_box
+
+BLOCK_HALF = 0.025
+BLOCK_MASS = 0.1
+BLOCK_REST_Z = gripper.TABLE_Z + BLOCK_HALF
+
+
+@dataclasses.dataclass(frozen=True)
+class PickPlaceConfig(ManipulationConfig):
+    """Pick-and-place settings; goal heights are drawn from [goal_z_low, goal_z_high]."""
+
+    goal_z_low: float = 0.45
+    goal_z_high: float = 0.65
+    min_goal_distance: float = 0.1  # keeps the goal from being solved at reset
+    fixed_object: tuple[float, float, float] = (1.3, 0.65, BLOCK_REST_Z)
+    fixed_goal: tuple[float, float, float] = (1.45, 0.8, 0.66)
+
+
+class PickPlace(ManipulationEnv):
+    """Grasp the cube and hold it at the goal; achieved goal = the cube's centre."""
+
+    name: ClassVar[str] = "pick_place"
+    config_cls: ClassVar[type[PickPlaceConfig]] = PickPlaceConfig
+    config: PickPlaceConfig
+
+    def object_xml(self) -> str:
+        h = BLOCK_HALF
+        return (
+            f'<body name="object" pos="1.3 0.65 {BLOCK_REST_Z}"><freejoint name="object"/>'
+            f'<geom name="object" type="box" size="{h} {h} {h}" mass="{BLOCK_MASS}" '
+            'rgba="0.2 0.4 0.9 1"/></body>'
+        )
+
+    def contact_pairs(self) -> list[tuple[str, str]]:
+        return [("object", "table")] + [(f, "object") for f in gripper.FINGER_GEOMS]
+
+    def _reset_data(self, key: jax.Array) -> tuple[mjx.Data, jax.Array, dict[str, Any]]:
+        """Cube on the table within 0.15 m of the centre; goal above the table, >= 0.1 m away."""
+        cfg = self.config
+        if cfg.fixed_positions:
+            obj = jnp.asarray(cfg.fixed_object)
+            goal = jnp.asarray(cfg.fixed_goal)
+        else:
+            key_obj, key_goal = jax.random.split(key)
+            low, high = table_box(0.1, BLOCK_REST_Z, BLOCK_REST_Z)
+            obj = jax.random.uniform(key_obj, (3,), minval=low, maxval=high)
+            low, high = table_box(0.1, cfg.goal_z_low, cfg.goal_z_high)
+            goal = sample_far(key_goal, low, high, obj, cfg.min_goal_distance)
+        data = self._make_data(obj, goal, opening=gripper.FINGER_MAX)
+        return data, goal, {}
+
+    def demo_action(self, state: State) -> jax.Array:
+        """Scripted: above the cube, descend open, close, then carry the cube to the goal."""
+        return grasp_and_carry(
+            state.obs["observation"], self.object_pos(state.data), state.obs["desired_goal"]
+        )
+
+
+def grasp_and_carry(
+    observation: jax.Array,
+    grasp_point: jax.Array,
+    carry_target: jax.Array,
+    *,
+    held_opening: float = 0.8 * gripper.FINGER_MAX,
+    approach_height: float = 0.05,
+) -> jax.Array:
+    """Phase controller derived from the observation alone (so it is a pure function of state).
+
+    `grasp_point` is where the grip point must close; `carry_target` is where the grip point
+    should go once the object is held (a grip-point target, not an object target).
+    `held_opening` is the finger opening below which closed fingers count as holding.
+    """
+    grip = observation[:3]
+    fingers = observation[18:20]
+    rel = grasp_point - grip
+    aligned = jnp.linalg.norm(rel[:2]) < 0.012
+    at_grasp = aligned & (jnp.abs(rel[2]) < 0.012)
+    # Closed onto something: both fingers have moved in from open but stopped on the object.
+    closed = jnp.all(fingers < held_opening) & jnp.all(fingers > 0.004)
+    held = at_grasp & closed
+    # Approach from above: go over the grasp point first, then straight down.
+    hover = grasp_point + jnp.array([0.0, 0.0, approach_height])
+    approach_target = jnp.where(aligned, grasp_point, jnp.maximum(hover, grip * jnp.array([0, 0, 1])))
+    approach_target = approach_target.at[:2].set(grasp_point[:2])
+    move = jnp.where(
+        held,
+        gripper.move_action(grip, carry_target, 1.2),
+        jnp.where(at_grasp, gripper.move_action(grip, grasp_point), gripper.move_action(grip, approach_target, 1.2)),
+    )
+    finger = jnp.where(at_grasp, -1.0, 1.0)
+    return jnp.concatenate([move, finger[None]]).astype(jnp.float32)
+
+
+_ = np  # numpy kept for type hints of subgoal bounds in subclasses

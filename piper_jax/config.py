@@ -1,0 +1,205 @@
+"""Configuration: a frozen, shape-defining `TrainConfig` and a vmappable `HParams` pytree.
+
+Static settings (network sizes, batch sizes, buffer capacity, number of envs, the variant) shape
+the compiled program and live in `TrainConfig`. Values worth sweeping (learning rates, the entropy
+coefficient, polyak, relabel probabilities, the value-regulariser weight) live in `HParams`, a
+pytree of scalars: vmapping `train` over a batch of `HParams` runs a sweep as one compile.
+
+Target networks follow the released code's convention: `polyak = 0.8` means
+`target <- 0.8 * target + 0.2 * online` (the paper's "tau 0.8"), applied once per training step
+after its gradient steps (`polyak_every="step"`), or after every gradient step
+(`polyak_every="grad"`, the form of Algorithm 1).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import jax.numpy as jnp
+from flax import struct
+
+# Variants implemented by the trainer; `piper_jax.VARIANTS` lists every known one.
+HIERARCHICAL = ("hier", "piper", "piper_no_v", "piper_no_hr", "piper_no_target")
+FLAT = ("flat", "rflat")
+IMPLEMENTED_VARIANTS = ("hier", "flat")
+
+# Per-task numbers from the paper (Section 5.1) and the released code (facts file).
+TASK_PRESETS: dict[str, dict[str, Any]] = {
+    "maze": {"total_env_steps": 675_000, "value_reg_weight": 1e-5, "use_demo": False},
+    "pick_place": {"total_env_steps": 150_000, "value_reg_weight": 1e-4, "bc_weight": 0.005},
+    "push": {"total_env_steps": 650_000, "value_reg_weight": 1e-4, "bc_weight": 0.0078},
+    "hollow": {
+        "total_env_steps": 675_000,
+        "value_reg_weight": 1e-4,
+        "bc_weight": 0.0078,
+        "high_batch_size": 100,
+        "reward_batch_size": 100,
+    },
+    "kitchen": {"total_env_steps": 675_000, "value_reg_weight": 1e-6, "bc_weight": 0.001},
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """Static, shape-defining settings of one training run (per seed)."""
+
+    task: str = "maze"
+    variant: str = "hier"
+    env_overrides: tuple[tuple[str, Any], ...] = ()
+    # data collection
+    num_envs: int = 1  # parallel envs per seed; one episode each per training step
+    total_env_steps: int = 675_000  # per seed
+    steps_per_chunk: int = 10  # training steps per `run_chunk` (one compiled program)
+    warmup_episodes: int = 0  # episodes of uniform random actions before the policies act
+    # updates: the paper's ratio is 10 gradient steps per level per episode collected
+    updates_per_episode: int = 10
+    low_batch_size: int = 1024
+    high_batch_size: int = 50  # the release samples the high level with the reward batch size
+    buffer_episodes: int = 0  # ring capacity in episodes; 0 = every episode of the run
+    # networks
+    hidden: tuple[int, ...] = (512, 512, 512)
+    activation: str = "relu"
+    log_std_min: float = -20.0
+    log_std_max: float = 2.0
+    # SAC
+    gamma: float = 0.99
+    auto_entropy: bool = False
+    polyak_every: str = "step"  # "step" (release) or "grad" (Algorithm 1)
+    norm_eps: float = 0.01
+    norm_clip: float = 5.0
+    obs_clip: float = 200.0
+    # imitation from one scripted demonstration (low level; off for maze)
+    use_demo: bool = True
+    demo_batch_size: int = 128  # of the low_batch_size samples, this many come from the demo
+    demo_candidates: int = 8
+    # preferences (the PIPER issue)
+    reward_batch_size: int = 50
+    # evaluation
+    eval_episodes: int = 10  # per seed, deterministic policies, fresh episodes
+
+    @property
+    def hierarchical(self) -> bool:
+        return self.variant in HIERARCHICAL
+
+    def validate(self) -> None:
+        """Raises ValueError naming the offending field; called before anything compiles."""
+        import envs_mjx
+
+        if self.task not in envs_mjx.TASKS:
+            raise ValueError(f"task: unknown {self.task!r}; valid: {', '.join(envs_mjx.TASKS)}")
+        if self.variant not in IMPLEMENTED_VARIANTS:
+            raise ValueError(
+                f"variant: {self.variant!r} is not implemented; valid: "
+                f"{', '.join(IMPLEMENTED_VARIANTS)}"
+            )
+        positive = [
+            "num_envs",
+            "total_env_steps",
+            "steps_per_chunk",
+            "updates_per_episode",
+            "low_batch_size",
+            "high_batch_size",
+            "demo_candidates",
+            "eval_episodes",
+            "reward_batch_size",
+        ]
+        for name in positive:
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value <= 0:
+                raise ValueError(f"{name}: expected a positive integer, got {value!r}")
+        for name in ("warmup_episodes", "buffer_episodes", "demo_batch_size"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < 0:
+                raise ValueError(f"{name}: expected a non-negative integer, got {value!r}")
+        if self.use_demo and self.demo_batch_size >= self.low_batch_size:
+            raise ValueError("demo_batch_size: must be smaller than low_batch_size")
+        if not self.hidden or any(h <= 0 for h in self.hidden):
+            raise ValueError(f"hidden: expected positive layer widths, got {self.hidden!r}")
+        if self.activation not in ("relu", "tanh", "elu"):
+            raise ValueError(f"activation: expected relu, tanh or elu, got {self.activation!r}")
+        if self.polyak_every not in ("step", "grad"):
+            raise ValueError(f"polyak_every: expected 'step' or 'grad', got {self.polyak_every!r}")
+        if not 0.0 < self.gamma < 1.0:
+            raise ValueError(f"gamma: expected a value in (0, 1), got {self.gamma!r}")
+        if self.buffer_episodes and self.buffer_episodes < self.num_envs:
+            raise ValueError("buffer_episodes: must hold at least one training step (num_envs)")
+        envs_mjx.make(self.task, **dict(self.env_overrides))  # names a bad override
+
+    def with_overrides(self, **changes) -> TrainConfig:
+        """A copy with fields replaced; unknown field names raise ValueError."""
+        valid = {f.name for f in dataclasses.fields(self)}
+        unknown = sorted(set(changes) - valid)
+        if unknown:
+            raise ValueError(
+                f"unknown config field(s) {unknown}; valid: {', '.join(sorted(valid))}"
+            )
+        return dataclasses.replace(self, **changes)
+
+
+@struct.dataclass
+class HParams:
+    """Vmappable hyper-parameters: every leaf is a scalar array."""
+
+    actor_lr: jnp.ndarray
+    critic_lr: jnp.ndarray
+    reward_lr: jnp.ndarray
+    entropy_coef: jnp.ndarray  # SAC's alpha (fixed unless auto_entropy); not PIPER's alpha
+    polyak: jnp.ndarray  # target <- polyak * target + (1 - polyak) * online
+    relabel_prob: jnp.ndarray  # HER 'future' probability, both levels
+    pref_relabel_prob: jnp.ndarray  # hindsight goal probability in preference labels
+    value_reg_weight: jnp.ndarray  # PIPER's alpha (primitive-informed regularisation)
+    high_action_l2: jnp.ndarray  # L2 penalty on the high level's (normalised) subgoals
+    bc_weight: jnp.ndarray  # lambda of the Q-filtered behaviour-cloning term
+    actor_loss_weight_with_demo: jnp.ndarray  # SAC actor-loss weight when a demo is used
+
+
+def default_hparams(task: str = "maze", **overrides: float) -> HParams:
+    """The paper's hyper-parameters for `task`, with `overrides` applied."""
+    preset = TASK_PRESETS.get(task, {})
+    values = {
+        "actor_lr": 1e-3,
+        "critic_lr": 1e-3,
+        "reward_lr": 1e-3,
+        "entropy_coef": 0.05,
+        "polyak": 0.8,
+        "relabel_prob": 0.8,
+        "pref_relabel_prob": 0.8,
+        "value_reg_weight": preset.get("value_reg_weight", 1e-5),
+        "high_action_l2": 0.0,
+        "bc_weight": preset.get("bc_weight", 0.0),
+        "actor_loss_weight_with_demo": 0.001,
+    }
+    unknown = sorted(set(overrides) - set(values))
+    if unknown:
+        raise ValueError(f"unknown hparam(s) {unknown}; valid: {', '.join(sorted(values))}")
+    values.update(overrides)
+    return HParams(**{k: jnp.asarray(v, jnp.float32) for k, v in values.items()})
+
+
+def task_config(task: str, variant: str = "hier", **changes: Any) -> TrainConfig:
+    """The paper's settings for `task` (budget, batch sizes, demo use), then `changes`."""
+    preset = {
+        k: v
+        for k, v in TASK_PRESETS.get(task, {}).items()
+        if k in {f.name for f in dataclasses.fields(TrainConfig)}
+    }
+    return TrainConfig(task=task, variant=variant, **preset).with_overrides(**changes)
+
+
+def quick_config(task: str = "maze", variant: str = "hier", **changes: Any) -> TrainConfig:
+    """A CPU-friendly setting: small networks and batches, a short budget."""
+    base = task_config(task, variant)
+    quick = {
+        "num_envs": 2,
+        "hidden": (64, 64),
+        "low_batch_size": 128,
+        "high_batch_size": 32,
+        "demo_batch_size": 16,
+        "updates_per_episode": 4,
+        "total_env_steps": 20 * 2 * 225,
+        "steps_per_chunk": 4,
+        "eval_episodes": 8,
+    }
+    quick.update(changes)
+    return base.with_overrides(**quick)

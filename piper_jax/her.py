@@ -1,0 +1,68 @@
+"""Hindsight relabelling ('future' strategy) for both levels, with rewards recomputed."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+
+from piper_jax import buffers
+from piper_jax.buffers import BufferState
+from piper_jax.sac import Transition
+
+RewardFn = Callable[[jax.Array, jax.Array], jax.Array]
+
+
+def sample_low(
+    key: jax.Array, buf: BufferState, batch: int, relabel_prob: jax.Array, reward_fn: RewardFn
+) -> Transition:
+    """Low-level transitions; with `relabel_prob` the goal is a later achieved goal."""
+    k_ep, k_t, k_future, k_relabel = jax.random.split(key, 4)
+    d = buf.data
+    horizon = d.action.shape[1]
+    ep = buffers.sample_episode_indices(buf, k_ep, batch)
+    t = jax.random.randint(k_t, (batch,), 0, horizon)
+    future = jax.random.randint(k_future, (batch,), t + 1, horizon + 1)  # achieved after t
+    relabel = jax.random.uniform(k_relabel, (batch,)) < relabel_prob
+    goal = jnp.where(relabel[:, None], d.ag[ep, future], d.goal[ep, t])
+    return Transition(
+        obs=d.obs[ep, t],
+        goal=goal,
+        action=d.action[ep, t],
+        reward=reward_fn(d.ag[ep, t + 1], goal),
+        next_obs=d.obs[ep, t + 1],
+    )
+
+
+def sample_high(
+    key: jax.Array,
+    buf: BufferState,
+    batch: int,
+    relabel_prob: jax.Array,
+    reward_fn: RewardFn,
+    k: int,
+) -> tuple[Transition, jax.Array, jax.Array]:
+    """High-level transitions with the env reward summed over k steps (HIER's reward).
+
+    Returns the transitions plus the sampled (episode, high step) indices, so that a learned
+    reward can replace the summed one.
+    """
+    k_ep, k_i, k_future, k_relabel = jax.random.split(key, 4)
+    d = buf.data
+    n = d.subgoal_action.shape[1]
+    ep = buffers.sample_episode_indices(buf, k_ep, batch)
+    i = jax.random.randint(k_i, (batch,), 0, n)
+    future = jax.random.randint(k_future, (batch,), i + 1, n + 1)
+    relabel = jax.random.uniform(k_relabel, (batch,)) < relabel_prob
+    goal = jnp.where(relabel[:, None], d.ag[ep, future * k], d.desired_goal[ep])
+    steps = i[:, None] * k + 1 + jnp.arange(k)[None, :]  # achieved goals after each low step
+    reward = reward_fn(d.ag[ep[:, None], steps], goal[:, None, :]).sum(axis=-1)
+    transition = Transition(
+        obs=d.obs[ep, i],
+        goal=goal,
+        action=d.subgoal_action[ep, i],
+        reward=reward,
+        next_obs=d.obs[ep, i + 1],
+    )
+    return transition, ep, i

@@ -1,0 +1,131 @@
+"""The two-level rollout: the high level picks a subgoal every k steps, the low level acts.
+
+One call rolls out one whole episode of one env (vmap over envs). With `hierarchical=False` the
+low level's goal is the task goal throughout (the FLAT agent).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+from envs_mjx import Env
+from piper_jax import sac
+
+
+@struct.dataclass
+class Episode:
+    """Everything one episode produced; both levels' buffer records are views of it."""
+
+    obs: jax.Array  # [T + 1, obs]
+    ag: jax.Array  # [T + 1, goal], achieved goals
+    low_goal: jax.Array  # [T, goal], the low level's goal (subgoal, or task goal when flat)
+    action: jax.Array  # [T, action]
+    desired_goal: jax.Array  # [goal]
+    subgoal_action: jax.Array  # [n, goal], the high level's normalised actions in [-1, 1]
+    env_reward: jax.Array  # [T], the environment's reward
+    success: jax.Array  # bool, at the end of the episode
+
+
+@struct.dataclass
+class LowEpisode:
+    """A low-level buffer record: every step of an episode with the goal it pursued."""
+
+    obs: jax.Array  # [T + 1, obs]
+    ag: jax.Array  # [T + 1, goal]
+    goal: jax.Array  # [T, goal]
+    action: jax.Array  # [T, action]
+
+
+@struct.dataclass
+class HighEpisode:
+    """A high-level buffer record: the n high-level steps of an episode (s_t, g*, g_t, s_{t+k})."""
+
+    obs: jax.Array  # [n + 1, obs], the state at every k-th step and the final state
+    ag: jax.Array  # [T + 1, goal], every low step (summed rewards under relabelling)
+    desired_goal: jax.Array  # [goal]
+    subgoal_action: jax.Array  # [n, goal]
+    env_reward: jax.Array  # [n], environment reward summed over the k steps
+
+
+def low_record(ep: Episode) -> LowEpisode:
+    return LowEpisode(obs=ep.obs, ag=ep.ag, goal=ep.low_goal, action=ep.action)
+
+
+def high_record(ep: Episode, k: int) -> HighEpisode:
+    n = ep.subgoal_action.shape[-2]
+    reward = ep.env_reward.reshape(*ep.env_reward.shape[:-1], n, k).sum(-1)
+    return HighEpisode(
+        obs=ep.obs[..., ::k, :],
+        ag=ep.ag,
+        desired_goal=ep.desired_goal,
+        subgoal_action=ep.subgoal_action,
+        env_reward=reward,
+    )
+
+
+def subgoal_scale(env: Env) -> tuple[jax.Array, jax.Array]:
+    """(centre, half-range) mapping a high-level action in [-1, 1] to goal coordinates."""
+    low = np.asarray(env.subgoal_low, np.float32)
+    high = np.asarray(env.subgoal_high, np.float32)
+    return jnp.asarray((low + high) / 2), jnp.asarray((high - low) / 2)
+
+
+def rollout(
+    env: Env,
+    low_spec: sac.SACSpec,
+    high_spec: sac.SACSpec | None,
+    low: sac.SACState,
+    high: sac.SACState | None,
+    key: jax.Array,
+    random_actions: jax.Array,
+    deterministic: bool = False,
+) -> Episode:
+    """One episode from a fresh reset; uniform random actions where `random_actions` is true."""
+    hierarchical = high_spec is not None
+    k, n = env.subgoal_period, env.num_subgoals
+    centre, half = subgoal_scale(env)
+    k_reset, k_run = jax.random.split(key)
+    state = env.reset(k_reset)
+
+    def high_step(s, key):
+        k_pi, k_rand, k_low = jax.random.split(key, 3)
+        if hierarchical:
+            policy = sac.act(
+                high_spec, high, s.obs["observation"], s.obs["desired_goal"], k_pi, deterministic
+            )
+            uniform = jax.random.uniform(k_rand, policy.shape, minval=-1.0, maxval=1.0)
+            sub_action = jnp.where(random_actions, uniform, policy)
+            subgoal = centre + half * sub_action
+        else:
+            sub_action = jnp.zeros((env.goal_size,), jnp.float32)
+            subgoal = s.obs["desired_goal"]
+
+        def low_step(s, key):
+            k_pi, k_rand = jax.random.split(key)
+            policy = sac.act(low_spec, low, s.obs["observation"], subgoal, k_pi, deterministic)
+            uniform = jax.random.uniform(k_rand, policy.shape, minval=-1.0, maxval=1.0)
+            action = jnp.where(random_actions, uniform, policy)
+            nxt = env.step(s, action)
+            return nxt, (s.obs["observation"], s.obs["achieved_goal"], action, nxt.reward)
+
+        s_end, low_out = jax.lax.scan(low_step, s, jax.random.split(k_low, k))
+        return s_end, (*low_out, subgoal, sub_action)
+
+    final, (obs, ag, action, reward, subgoal, sub_action) = jax.lax.scan(
+        high_step, state, jax.random.split(k_run, n)
+    )
+    T = n * k
+    flat = lambda x: x.reshape(T, *x.shape[2:])  # [n, k, ...] -> [T, ...]
+    return Episode(
+        obs=jnp.concatenate([flat(obs), final.obs["observation"][None]]),
+        ag=jnp.concatenate([flat(ag), final.obs["achieved_goal"][None]]),
+        low_goal=jnp.repeat(subgoal, k, axis=0),
+        action=flat(action),
+        desired_goal=state.obs["desired_goal"],
+        subgoal_action=sub_action,
+        env_reward=flat(reward),
+        success=final.success,
+    )

@@ -1,0 +1,84 @@
+"""Flax networks: MLP, tanh-squashed Gaussian actor, twin Q critics, scalar reward model."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+
+ACTIVATIONS: dict[str, Callable[[jax.Array], jax.Array]] = {
+    "relu": nn.relu,
+    "tanh": jnp.tanh,
+    "elu": nn.elu,
+}
+
+
+class MLP(nn.Module):
+    """Dense layers with an activation between them; no activation after the last."""
+
+    hidden: Sequence[int]
+    out: int
+    activation: str = "relu"
+
+    @nn.compact
+    def __call__(self, x: jax.Array) -> jax.Array:
+        act = ACTIVATIONS[self.activation]
+        for width in self.hidden:
+            x = act(nn.Dense(width)(x))
+        return nn.Dense(self.out)(x)
+
+
+class Actor(nn.Module):
+    """Gaussian policy head: returns (mean, log_std) of the pre-tanh action."""
+
+    hidden: Sequence[int]
+    action_size: int
+    activation: str = "relu"
+    log_std_min: float = -20.0
+    log_std_max: float = 2.0
+
+    @nn.compact
+    def __call__(self, x: jax.Array) -> tuple[jax.Array, jax.Array]:
+        out = MLP(self.hidden, 2 * self.action_size, self.activation)(x)
+        mean, log_std = jnp.split(out, 2, axis=-1)
+        return mean, jnp.clip(log_std, self.log_std_min, self.log_std_max)
+
+
+class TwinCritic(nn.Module):
+    """Two independent Q networks on [input, action]; returns `[..., 2]`."""
+
+    hidden: Sequence[int]
+    activation: str = "relu"
+
+    @nn.compact
+    def __call__(self, x: jax.Array, action: jax.Array) -> jax.Array:
+        xa = jnp.concatenate([x, action], axis=-1)
+        q1 = MLP(self.hidden, 1, self.activation)(xa)
+        q2 = MLP(self.hidden, 1, self.activation)(xa)
+        return jnp.concatenate([q1, q2], axis=-1)
+
+
+class RewardModel(nn.Module):
+    """r_hat(s, g*, g): a scalar in (-1, 1) (tanh output)."""
+
+    hidden: Sequence[int]
+    activation: str = "tanh"
+
+    @nn.compact
+    def __call__(self, x: jax.Array) -> jax.Array:
+        return jnp.tanh(MLP(self.hidden, 1, self.activation)(x))[..., 0]
+
+
+def sample_tanh_gaussian(
+    key: jax.Array, mean: jax.Array, log_std: jax.Array
+) -> tuple[jax.Array, jax.Array]:
+    """A reparameterised tanh-Gaussian sample in (-1, 1) and its log-probability."""
+    std = jnp.exp(log_std)
+    pre = mean + std * jax.random.normal(key, mean.shape)
+    action = jnp.tanh(pre)
+    logp = -0.5 * (((pre - mean) / std) ** 2 + 2 * log_std + jnp.log(2 * jnp.pi))
+    # log|d tanh(u)/du| = 2 (log 2 - u - softplus(-2u)), numerically stable
+    log_det = 2.0 * (jnp.log(2.0) - pre - jax.nn.softplus(-2.0 * pre))
+    return action, jnp.sum(logp - log_det, axis=-1)

@@ -1,0 +1,280 @@
+"""`make_train(config)`: the whole training run as pure functions of a key and hyper-parameters.
+
+    trainer = make_train(config)
+    state = trainer.init(key, hparams)           # parameters, buffers, demo, key, counters
+    state, metrics = trainer.run_chunk(state)    # `steps_per_chunk` training steps + evaluation
+    state, metrics = trainer.train(key, hparams) # init, then every chunk
+    jax.jit(jax.vmap(trainer.train))(keys, hparams_batch)   # many seeds in one program
+
+One training step: roll out `num_envs` fresh episodes (both levels acting), insert them into the
+buffers, then `updates_per_episode * num_envs` gradient steps per level, then the target update.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+import envs_mjx
+from piper_jax import buffers, her, hierarchy, sac
+from piper_jax.buffers import BufferState
+from piper_jax.config import HParams, TrainConfig
+from piper_jax.hierarchy import LowEpisode
+
+
+@struct.dataclass
+class TrainState:
+    """Everything a run carries from one training step to the next (one seed)."""
+
+    low: sac.SACState
+    high: sac.SACState | None
+    low_buffer: BufferState
+    high_buffer: BufferState | None
+    demo_buffer: BufferState | None  # one scripted demonstration, in the low-level format
+    key: jax.Array
+    step: jax.Array  # training steps done
+    env_steps: jax.Array  # environment steps collected
+    hparams: HParams
+
+
+@dataclasses.dataclass(frozen=True)
+class Trainer:
+    """The pure functions of one configuration, plus the numbers they imply."""
+
+    config: TrainConfig
+    env: envs_mjx.Env
+    init: Callable[[jax.Array, HParams], TrainState]
+    run_chunk: Callable[[TrainState], tuple[TrainState, dict]]
+    train: Callable[[jax.Array, HParams], tuple[TrainState, dict]]
+    evaluate: Callable[[TrainState, jax.Array], jax.Array]
+    num_chunks: int
+    env_steps_per_chunk: int
+
+
+def _level_specs(config: TrainConfig, env: envs_mjx.Env) -> tuple[sac.SACSpec, sac.SACSpec | None]:
+    horizon_return = 1.0 / (1.0 - config.gamma)
+    common = dict(
+        obs_size=env.observation_size,
+        goal_size=env.goal_size,
+        hidden=tuple(config.hidden),
+        activation=config.activation,
+        gamma=config.gamma,
+        q_max=0.0,
+        norm_eps=config.norm_eps,
+        norm_clip=config.norm_clip,
+        obs_clip=config.obs_clip,
+        auto_entropy=config.auto_entropy,
+        log_std_min=config.log_std_min,
+        log_std_max=config.log_std_max,
+    )
+    low = sac.SACSpec(action_size=env.action_size, q_min=-horizon_return, **common)
+    if not config.hierarchical:
+        return low, None
+    # HIER's high-level reward sums k sparse rewards per step.
+    high = sac.SACSpec(
+        action_size=env.goal_size, q_min=-env.subgoal_period * horizon_return, **common
+    )
+    return low, high
+
+
+def make_train(config: TrainConfig) -> Trainer:
+    """Builds the pure training functions of `config` (validated before anything compiles)."""
+    config.validate()
+    env = envs_mjx.make(config.task, **dict(config.env_overrides))
+    low_spec, high_spec = _level_specs(config, env)
+    k, horizon, n_envs = env.subgoal_period, env.horizon, config.num_envs
+    steps_per_train_step = n_envs * horizon
+    num_train_steps = math.ceil(config.total_env_steps / steps_per_train_step)
+    num_chunks = math.ceil(num_train_steps / config.steps_per_chunk)
+    capacity = config.buffer_episodes or num_chunks * config.steps_per_chunk * n_envs
+    use_demo = config.use_demo and config.task != "maze"
+    grad_steps = config.updates_per_episode * n_envs
+    low_agent_batch = config.low_batch_size - (config.demo_batch_size if use_demo else 0)
+    reward_fn = env.compute_reward
+
+    def _rollout(state: TrainState, key: jax.Array, random_actions, deterministic: bool, count):
+        keys = jax.random.split(key, count)
+        fn = lambda kk: hierarchy.rollout(
+            env, low_spec, high_spec, state.low, state.high, kk, random_actions, deterministic
+        )
+        return jax.vmap(fn)(keys)
+
+    def _empty_episode() -> hierarchy.Episode:
+        dummy = init_levels(jax.random.PRNGKey(0), None)
+        return jax.eval_shape(
+            lambda: hierarchy.rollout(
+                env, low_spec, high_spec, dummy[0], dummy[1], jax.random.PRNGKey(0), True
+            )
+        )
+
+    def init_levels(key, hp):
+        coef = jnp.float32(0.05) if hp is None else hp.entropy_coef
+        k_low, k_high = jax.random.split(key)
+        low = sac.init(low_spec, k_low, coef)
+        high = sac.init(high_spec, k_high, coef) if high_spec is not None else None
+        return low, high
+
+    episode_shape = _empty_episode()
+    zeros_like = lambda tree: jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), tree)
+
+    def init(key: jax.Array, hparams: HParams) -> TrainState:
+        k_levels, k_demo, key = jax.random.split(key, 3)
+        low, high = init_levels(k_levels, hparams)
+        example = zeros_like(episode_shape)
+        low_buffer = buffers.init(hierarchy.low_record(example), capacity)
+        high_buffer = (
+            buffers.init(hierarchy.high_record(example, k), capacity) if high_spec else None
+        )
+        demo_buffer = None
+        if use_demo:
+            demo = envs_mjx.record_demo(env, k_demo, num_candidates=config.demo_candidates)
+            record = LowEpisode(
+                obs=demo.observations,
+                ag=demo.achieved_goals,
+                goal=jnp.broadcast_to(demo.desired_goal, (horizon, env.goal_size)),
+                action=demo.actions,
+            )
+            demo_buffer = buffers.add(
+                buffers.init(record, 1), jax.tree.map(lambda x: x[None], record)
+            )
+        return TrainState(
+            low=low,
+            high=high,
+            low_buffer=low_buffer,
+            high_buffer=high_buffer,
+            demo_buffer=demo_buffer,
+            key=key,
+            step=jnp.int32(0),
+            env_steps=jnp.int32(0),
+            hparams=hparams,
+        )
+
+    def _update_normalizers(state: TrainState, ep: hierarchy.Episode) -> TrainState:
+        obs_t = ep.obs[:, :-1]
+        low_norm = state.low.normalizer.update(jnp.concatenate([obs_t, ep.low_goal], -1))
+        low_norm = low_norm.update(jnp.concatenate([obs_t, ep.ag[:, 1:]], -1))
+        state = state.replace(low=state.low.replace(normalizer=low_norm))
+        if high_spec is None:
+            return state
+        obs_h = ep.obs[:, :-1:k]
+        goal_h = jnp.broadcast_to(ep.desired_goal[:, None], (*obs_h.shape[:2], env.goal_size))
+        high_norm = state.high.normalizer.update(jnp.concatenate([obs_h, goal_h], -1))
+        high_norm = high_norm.update(jnp.concatenate([obs_h, ep.ag[:, k::k]], -1))
+        return state.replace(high=state.high.replace(normalizer=high_norm))
+
+    def _low_batches(state: TrainState, key: jax.Array):
+        hp = state.hparams
+        k_agent, k_demo = jax.random.split(key)
+        agent = her.sample_low(
+            k_agent, state.low_buffer, low_agent_batch, hp.relabel_prob, reward_fn
+        )
+        if not use_demo:
+            return agent, None
+        demo = her.sample_low(
+            k_demo, state.demo_buffer, config.demo_batch_size, hp.relabel_prob, reward_fn
+        )
+        # The critic and the SAC actor loss see agent and demo samples together; the BC term
+        # reads the demo part.
+        both = jax.tree.map(lambda a, b: jnp.concatenate([a, b]), agent, demo)
+        return both, demo
+
+    def grad_step(state: TrainState, key: jax.Array) -> tuple[TrainState, dict]:
+        hp = state.hparams
+        k_low_batch, k_low, k_high_batch, k_high = jax.random.split(key, 4)
+        batch, demo = _low_batches(state, k_low_batch)
+        low, metrics = sac.update(low_spec, state.low, batch, k_low, hp, jnp.float32(0.0), demo)
+        metrics = {f"low/{m}": v for m, v in metrics.items()}
+        state = state.replace(low=low)
+        if high_spec is not None:
+            hbatch, _, _ = her.sample_high(
+                k_high_batch,
+                state.high_buffer,
+                config.high_batch_size,
+                hp.relabel_prob,
+                reward_fn,
+                k,
+            )
+            high, hmetrics = sac.update(
+                high_spec, state.high, hbatch, k_high, hp, hp.high_action_l2
+            )
+            metrics.update({f"high/{m}": v for m, v in hmetrics.items()})
+            state = state.replace(high=high)
+        if config.polyak_every == "grad":
+            state = _polyak(state)
+        return state, metrics
+
+    def _polyak(state: TrainState) -> TrainState:
+        p = state.hparams.polyak
+        low = sac.polyak_update(state.low, p)
+        high = sac.polyak_update(state.high, p) if high_spec is not None else None
+        return state.replace(low=low, high=high)
+
+    def train_step(state: TrainState, _) -> tuple[TrainState, dict]:
+        key, k_roll, k_grad = jax.random.split(state.key, 3)
+        random_actions = state.step * n_envs < config.warmup_episodes
+        ep = _rollout(state, k_roll, random_actions, False, n_envs)
+        state = _update_normalizers(state, ep)
+        state = state.replace(low_buffer=buffers.add(state.low_buffer, hierarchy.low_record(ep)))
+        if high_spec is not None:
+            state = state.replace(
+                high_buffer=buffers.add(state.high_buffer, hierarchy.high_record(ep, k))
+            )
+        state, metrics = jax.lax.scan(grad_step, state, jax.random.split(k_grad, grad_steps))
+        if config.polyak_every == "step":
+            state = _polyak(state)
+        metrics = jax.tree.map(jnp.mean, metrics)
+        state = state.replace(
+            key=key, step=state.step + 1, env_steps=state.env_steps + steps_per_train_step
+        )
+        metrics.update(
+            train_success=ep.success.mean(),
+            train_return=ep.env_reward.sum(-1).mean(),
+            env_steps=state.env_steps,
+        )
+        return state, metrics
+
+    def evaluate(state: TrainState, key: jax.Array) -> jax.Array:
+        """Success of the deterministic policies on `eval_episodes` fresh episodes, `[episodes]`."""
+        ep = _rollout(state, key, jnp.bool_(False), True, config.eval_episodes)
+        return ep.success
+
+    def run_chunk(state: TrainState) -> tuple[TrainState, dict]:
+        state, metrics = jax.lax.scan(train_step, state, None, length=config.steps_per_chunk)
+        key, k_eval = jax.random.split(state.key)
+        state = state.replace(key=key)
+        metrics["eval_success"] = evaluate(state, k_eval).mean()
+        return state, metrics
+
+    def train(key: jax.Array, hparams: HParams) -> tuple[TrainState, dict]:
+        state = init(key, hparams)
+        return jax.lax.scan(lambda s, _: run_chunk(s), state, None, length=num_chunks)
+
+    return Trainer(
+        config=config,
+        env=env,
+        init=init,
+        run_chunk=run_chunk,
+        train=train,
+        evaluate=evaluate,
+        num_chunks=num_chunks,
+        env_steps_per_chunk=config.steps_per_chunk * steps_per_train_step,
+    )
+
+
+def stack_hparams(hparams: list[HParams]) -> HParams:
+    """A batch of hyper-parameters for `jax.vmap(train)`."""
+    return jax.tree.map(lambda *xs: jnp.stack(xs), *hparams)
+
+
+def tree_any_nonfinite(tree: Any) -> jax.Array:
+    """True if any float leaf of `tree` holds a NaN or an infinity."""
+    leaves = [
+        x for x in jax.tree.leaves(tree) if jnp.issubdtype(jnp.asarray(x).dtype, jnp.floating)
+    ]
+    return jnp.any(jnp.stack([~jnp.all(jnp.isfinite(x)) for x in leaves]))

@@ -93,17 +93,10 @@ class TrainConfig:
                 f"variant: {self.variant!r} is not implemented; valid: "
                 f"{', '.join(IMPLEMENTED_VARIANTS)}"
             )
-        positive = [
-            "num_envs",
-            "total_env_steps",
-            "steps_per_chunk",
-            "updates_per_episode",
-            "low_batch_size",
-            "high_batch_size",
-            "demo_candidates",
-            "eval_episodes",
-            "reward_batch_size",
-        ]
+        positive = (
+            "num_envs total_env_steps steps_per_chunk updates_per_episode low_batch_size "
+            "high_batch_size demo_candidates eval_episodes reward_batch_size"
+        ).split()
         for name in positive:
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value <= 0:

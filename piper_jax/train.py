@@ -51,6 +51,7 @@ class Trainer:
     env: envs_mjx.Env
     init: Callable[[jax.Array, HParams], TrainState]
     run_chunk: Callable[[TrainState], tuple[TrainState, dict]]
+    train_step: Callable[[TrainState], tuple[TrainState, dict]]
     train: Callable[[jax.Array, HParams], tuple[TrainState, dict]]
     evaluate: Callable[[TrainState, jax.Array], jax.Array]
     num_chunks: int
@@ -260,6 +261,7 @@ def make_train(config: TrainConfig) -> Trainer:
         env=env,
         init=init,
         run_chunk=run_chunk,
+        train_step=lambda state: train_step(state, None),
         train=train,
         evaluate=evaluate,
         num_chunks=num_chunks,

@@ -1,0 +1,191 @@
+"""Unit tests of the learner's pieces: tanh-Gaussian, losses, polyak, normaliser, buffers, HER."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import envs_mjx
+from piper_jax import buffers, her, sac
+from piper_jax.config import TrainConfig, default_hparams, task_config
+from piper_jax.hierarchy import LowEpisode
+from piper_jax.networks import sample_tanh_gaussian
+from piper_jax.normalizer import Normalizer
+
+SPEC = sac.SACSpec(
+    obs_size=3,
+    goal_size=2,
+    action_size=2,
+    hidden=(16, 16),
+    activation="relu",
+    gamma=0.9,
+    q_min=-100.0,
+    q_max=0.0,
+    norm_eps=0.01,
+    norm_clip=5.0,
+    obs_clip=200.0,
+)
+
+
+def test_tanh_gaussian_logp_matches_change_of_variables():
+    key = jax.random.PRNGKey(0)
+    mean = jnp.array([[0.3, -1.2]])
+    log_std = jnp.array([[-0.5, 0.2]])
+    action, logp = sample_tanh_gaussian(key, mean, log_std)
+    pre = jnp.arctanh(action)
+    std = jnp.exp(log_std)
+    normal = -0.5 * ((pre - mean) / std) ** 2 - jnp.log(std) - 0.5 * jnp.log(2 * jnp.pi)
+    expected = jnp.sum(normal - jnp.log(1 - action**2), axis=-1)
+    np.testing.assert_allclose(logp, expected, rtol=1e-4)
+
+
+def _batch(key, n=8):
+    k = jax.random.split(key, 4)
+    return sac.Transition(
+        obs=jax.random.normal(k[0], (n, 3)),
+        goal=jax.random.normal(k[1], (n, 2)),
+        action=jax.random.uniform(k[2], (n, 2), minval=-1, maxval=1),
+        reward=-jnp.ones((n,)),
+        next_obs=jax.random.normal(k[3], (n, 3)),
+    )
+
+
+def test_critic_loss_against_hand_computation():
+    state = sac.init(SPEC, jax.random.PRNGKey(1), jnp.float32(0.05))
+    batch = _batch(jax.random.PRNGKey(2))
+    key = jax.random.PRNGKey(3)
+    loss, _ = sac.critic_loss(SPEC, state.critic, state, batch, jnp.float32(0.05), key)
+    # the same quantities, computed step by step
+    x = sac.preprocess(SPEC, state.normalizer, batch.obs, batch.goal)
+    xn = sac.preprocess(SPEC, state.normalizer, batch.next_obs, batch.goal)
+    mean, log_std = SPEC.actor_net.apply(state.actor, xn)
+    a2, logp2 = sample_tanh_gaussian(key, mean, log_std)
+    qn = SPEC.critic_net.apply(state.critic, xn, a2)  # target = online at init
+    y = np.clip(-1.0 + 0.9 * (np.min(qn, axis=-1) - 0.05 * logp2), -100.0, 0.0)
+    q = np.asarray(SPEC.critic_net.apply(state.critic, x, batch.action))
+    expected = np.mean((q[:, 0] - y) ** 2 + (q[:, 1] - y) ** 2)
+    np.testing.assert_allclose(loss, expected, rtol=1e-5)
+
+
+def test_target_is_clipped_to_the_reward_range():
+    spec = sac.SACSpec(**{**SPEC.__dict__, "q_min": -0.5})
+    state = sac.init(spec, jax.random.PRNGKey(1), jnp.float32(0.05))
+    batch = _batch(jax.random.PRNGKey(2)).replace(reward=-5 * jnp.ones(8))
+    _, m = sac.critic_loss(
+        spec, state.critic, state, batch, jnp.float32(0.05), jax.random.PRNGKey(0)
+    )
+    assert float(m["target_mean"]) == pytest.approx(-0.5)
+
+
+def test_polyak_formula():
+    state = sac.init(SPEC, jax.random.PRNGKey(0), jnp.float32(0.05))
+    online = jax.tree.map(lambda x: x + 1.0, state.critic)
+    state = state.replace(critic=online)
+    new = sac.polyak_update(state, jnp.float32(0.8))
+    t0 = jax.tree.leaves(state.target_critic)[0]
+    np.testing.assert_allclose(jax.tree.leaves(new.target_critic)[0], t0 + 0.2, rtol=1e-6)
+
+
+def test_probe_constant_reward_learns_known_q():
+    """Reward -1 forever with gamma 0.9 and a negligible entropy bonus: Q* = -10."""
+    hp = default_hparams(entropy_coef=1e-6, critic_lr=3e-3)
+    state = sac.init(SPEC, jax.random.PRNGKey(0), hp.entropy_coef)
+
+    def step(carry, key):
+        st, i = carry
+        batch = _batch(jax.random.fold_in(key, 0), 64)
+        st, m = sac.update(SPEC, st, batch, key, hp, jnp.float32(0.0))
+        st = sac.polyak_update(st, jnp.float32(0.8))
+        return (st, i + 1), m["q_mean"]
+
+    (state, _), q = jax.jit(
+        lambda s: jax.lax.scan(step, (s, 0), jax.random.split(jax.random.PRNGKey(1), 1500))
+    )(state)
+    assert float(q[-100:].mean()) == pytest.approx(-10.0, abs=0.6)
+
+
+def test_normalizer_matches_numpy():
+    x = np.random.default_rng(0).normal(3.0, 2.0, size=(100, 4)).astype(np.float32)
+    norm = Normalizer.create(4).update(jnp.asarray(x[:30])).update(jnp.asarray(x[30:]))
+    np.testing.assert_allclose(norm.mean, x.mean(0), rtol=1e-5)
+    np.testing.assert_allclose(norm.std(0.01), x.std(0), rtol=1e-4)
+    out = norm.normalize(jnp.asarray(x), 0.01, 5.0)
+    np.testing.assert_allclose(out, np.clip((x - x.mean(0)) / x.std(0), -5, 5), atol=1e-4)
+
+
+def test_buffer_wraps_around_and_samples_filled_part():
+    example = {"x": jnp.zeros((3,)), "t": jnp.zeros((), jnp.int32)}
+    buf = buffers.init(example, capacity=5)
+    batch = lambda start: {
+        "x": jnp.ones((3, 3)) * jnp.arange(start, start + 3)[:, None],
+        "t": jnp.arange(start, start + 3, dtype=jnp.int32),
+    }
+    buf = buffers.add(buf, batch(0))
+    assert int(buf.size) == 3 and int(buf.insert_pos) == 3
+    idx = buffers.sample_episode_indices(buf, jax.random.PRNGKey(0), 1000)
+    assert int(idx.max()) == 2 and int(idx.min()) == 0
+    buf = buffers.add(buf, batch(3))  # writes slots 3, 4, 0
+    assert int(buf.size) == 5 and int(buf.insert_pos) == 1
+    np.testing.assert_array_equal(buf.data["t"], [5, 1, 2, 3, 4])
+    buf = buffers.add(buf, batch(6))  # slots 1, 2, 3
+    np.testing.assert_array_equal(buf.data["t"], [5, 6, 7, 8, 4])
+    with pytest.raises(ValueError):
+        buffers.add(buf, {"x": jnp.zeros((6, 3)), "t": jnp.zeros((6,), jnp.int32)})
+
+
+def test_her_low_rewards_and_goals():
+    env = envs_mjx.make("maze")
+    T, n_ep = 12, 4
+    rng = np.random.default_rng(0)
+    ag = jnp.asarray(rng.uniform(1.0, 1.5, (n_ep, T + 1, 3)), jnp.float32)
+    goal = jnp.asarray(rng.uniform(1.0, 1.5, (n_ep, T, 3)), jnp.float32)
+    obs = jnp.concatenate([ag, jnp.zeros((n_ep, T + 1, 1))], -1)
+    ep = LowEpisode(obs=obs, ag=ag, goal=goal, action=jnp.zeros((n_ep, T, 4)))
+    buf = buffers.add(buffers.init(jax.tree.map(lambda x: x[0], ep), 8), ep)
+    tr = her.sample_low(jax.random.PRNGKey(0), buf, 512, jnp.float32(0.5), env.compute_reward)
+    np.testing.assert_array_equal(tr.reward, env.compute_reward(tr.next_obs[:, :3], tr.goal))
+    # every goal is either the stored goal of that step or a later achieved goal of that episode
+    for o, g in zip(np.asarray(tr.obs), np.asarray(tr.goal), strict=True):
+        e, t = next((e, t) for e in range(n_ep) for t in range(T) if np.array_equal(obs[e, t], o))
+        later = np.asarray(ag[e, t + 1 :])
+        assert np.array_equal(g, goal[e, t]) or any(np.array_equal(g, a) for a in later)
+    relabelled = ~np.all(np.isin(np.asarray(tr.goal), np.asarray(goal)), axis=-1)
+    assert 0.3 < relabelled.mean() < 0.7
+    assert set(np.unique(tr.reward)) <= {-1.0, 0.0} and (tr.reward == 0).any()
+
+
+def test_her_high_sums_k_rewards():
+    env = envs_mjx.make("maze")
+    k, n = 3, 4
+    T = n * k
+    ag = jnp.broadcast_to(jnp.linspace(0, 1, T + 1)[:, None], (T + 1, 3))[None]
+    from piper_jax.hierarchy import HighEpisode
+
+    ep = HighEpisode(
+        obs=jnp.arange(n + 1, dtype=jnp.float32)[None, :, None],
+        ag=ag,
+        desired_goal=jnp.full((1, 3), 1.0),
+        subgoal_action=jnp.zeros((1, n, 3)),
+        env_reward=jnp.zeros((1, n)),
+    )
+    buf = buffers.add(buffers.init(jax.tree.map(lambda x: x[0], ep), 2), ep)
+    tr, _, i = her.sample_high(
+        jax.random.PRNGKey(0), buf, 64, jnp.float32(0.0), env.compute_reward, k
+    )
+    steps = np.asarray(i)[:, None] * k + 1 + np.arange(k)
+    expected = np.asarray(env.compute_reward(np.asarray(ag[0])[steps], np.ones((1, 1, 3)))).sum(-1)
+    np.testing.assert_array_equal(tr.reward, expected)
+    np.testing.assert_array_equal(tr.next_obs[:, 0], tr.obs[:, 0] + 1)
+
+
+def test_config_errors_name_the_field():
+    with pytest.raises(ValueError, match="num_envs"):
+        TrainConfig(num_envs=0).validate()
+    with pytest.raises(ValueError, match="variant"):
+        TrainConfig(variant="nope").validate()
+    with pytest.raises(ValueError, match="unknown config field"):
+        task_config("maze", not_a_field=3)
+    with pytest.raises(ValueError, match="unknown hparam"):
+        default_hparams(lr=3)
+    with pytest.raises(ValueError, match="valid"):
+        TrainConfig(env_overrides=(("bogus", 1),)).validate()

@@ -1,0 +1,141 @@
+"""The fused trainer end to end at toy size: scan vs loop, seeds, recompiles, learning."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import piper_jax as pj
+
+TINY = dict(
+    num_envs=2,
+    hidden=(32, 32),
+    low_batch_size=32,
+    high_batch_size=16,
+    demo_batch_size=8,
+    updates_per_episode=2,
+    steps_per_chunk=2,
+    eval_episodes=2,
+    demo_candidates=2,
+)
+MAZE_EASY = (("layout", "open"), ("goal_radius_cells", 3), ("horizon", 60))
+
+
+def tiny(task, variant, **changes):
+    cfg = pj.task_config(task, variant, **{**TINY, **changes})
+    return cfg.with_overrides(total_env_steps=2 * cfg.steps_per_chunk * cfg.num_envs * 60)
+
+
+@pytest.fixture(scope="module")
+def hier_maze():
+    trainer = pj.make_train(tiny("maze", "hier", env_overrides=MAZE_EASY))
+    hp = pj.default_hparams("maze")
+    return trainer, hp
+
+
+def _leaves_close(a, b, **kw):
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
+        np.testing.assert_allclose(np.asarray(x), np.asarray(y), **kw)
+
+
+def test_run_chunk_matches_python_loop(hier_maze):
+    trainer, hp = hier_maze
+    state = jax.jit(trainer.init)(jax.random.PRNGKey(0), hp)
+    chunked, metrics = jax.jit(trainer.run_chunk)(state)
+    step = jax.jit(trainer.train_step)
+    looped = state
+    for _ in range(trainer.config.steps_per_chunk):
+        looped, _ = step(looped)
+    _leaves_close(chunked.low.actor, looped.low.actor, rtol=1e-4, atol=1e-5)
+    _leaves_close(chunked.high.critic, looped.high.critic, rtol=1e-4, atol=1e-5)
+    assert int(chunked.env_steps) == int(looped.env_steps) == trainer.env_steps_per_chunk
+    assert metrics["low/critic_loss"].shape == (trainer.config.steps_per_chunk,)
+    assert np.isfinite(np.asarray(metrics["high/critic_loss"])).all()
+    assert 0.0 <= float(metrics["eval_success"]) <= 1.0
+
+
+def test_seeds_differ_and_vmap_runs(hier_maze):
+    trainer, hp = hier_maze
+    keys = jax.random.split(jax.random.PRNGKey(1), 2)
+    hps = pj.stack_hparams([hp, hp])
+    states = jax.jit(jax.vmap(trainer.init))(keys, hps)
+    flat = jnp.concatenate([x.reshape(2, -1) for x in jax.tree.leaves(states.low.actor)], 1)
+    assert not np.allclose(flat[0], flat[1])
+    states, metrics = jax.jit(jax.vmap(trainer.run_chunk))(states)
+    assert metrics["eval_success"].shape == (2,)
+    # the rollouts of the two seeds explored differently
+    assert not np.allclose(states.low_buffer.data.action[0], states.low_buffer.data.action[1])
+
+
+def test_run_chunk_compiles_once(hier_maze):
+    trainer, hp = hier_maze
+    traces = []
+
+    def counted(state):
+        traces.append(1)
+        return trainer.run_chunk(state)
+
+    fn = jax.jit(counted)
+    state = jax.jit(trainer.init)(jax.random.PRNGKey(2), hp)
+    for _ in range(3):
+        state, _ = fn(state)
+    # new hyper-parameter values live in the state: no retrace either
+    state = state.replace(hparams=pj.default_hparams("maze", actor_lr=3e-4))
+    state, _ = fn(state)
+    assert len(traces) == 1
+
+
+def test_buffer_fills_with_rollouts(hier_maze):
+    trainer, hp = hier_maze
+    state = jax.jit(trainer.init)(jax.random.PRNGKey(3), hp)
+    state, _ = jax.jit(trainer.run_chunk)(state)
+    n = trainer.config.steps_per_chunk * trainer.config.num_envs
+    assert int(state.low_buffer.size) == int(state.high_buffer.size) == n
+    env = trainer.env
+    hb = state.high_buffer.data
+    # the high level's subgoals lie in [-1, 1] and the stored summed rewards are in [-k, 0]
+    assert float(jnp.abs(hb.subgoal_action[:n]).max()) <= 1.0
+    assert float(hb.env_reward[:n].min()) >= -env.subgoal_period
+
+
+def test_flat_on_manipulation_with_demo():
+    trainer = pj.make_train(tiny("push", "flat"))
+    hp = pj.default_hparams("push")
+    state = jax.jit(trainer.init)(jax.random.PRNGKey(0), hp)
+    assert state.high is None and state.demo_buffer is not None
+    assert int(state.demo_buffer.size) == 1
+    state, metrics = jax.jit(trainer.run_chunk)(state)
+    assert np.isfinite(np.asarray(metrics["low/bc_loss"])).all()
+    assert 0.0 <= float(metrics["low/q_filter_kept"].mean()) <= 1.0
+
+
+def test_flat_learns_easy_maze():
+    """FLAT on an open maze with near goals: success rises from ~0 within a short run."""
+    cfg = pj.task_config(
+        "maze",
+        "flat",
+        num_envs=2,
+        hidden=(64, 64),
+        low_batch_size=128,
+        updates_per_episode=4,
+        steps_per_chunk=5,
+        eval_episodes=16,
+        env_overrides=MAZE_EASY,
+        total_env_steps=8 * 5 * 2 * 60,
+    )
+    trainer = pj.make_train(cfg)
+    state = jax.jit(trainer.init)(jax.random.PRNGKey(0), pj.default_hparams("maze"))
+    first = float(jax.jit(trainer.evaluate)(state, jax.random.PRNGKey(9)).mean())
+    _, metrics = jax.jit(trainer.train)(jax.random.PRNGKey(0), pj.default_hparams("maze"))
+    curve = np.asarray(metrics["eval_success"])
+    assert curve[-3:].mean() > first + 0.3, f"no learning: start {first}, curve {curve}"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("task", ["maze", "pick_place", "push", "hollow", "kitchen"])
+@pytest.mark.parametrize("variant", ["hier", "flat"])
+def test_every_task_end_to_end(task, variant):
+    trainer = pj.make_train(tiny(task, variant))
+    state = jax.jit(trainer.init)(jax.random.PRNGKey(0), pj.default_hparams(task))
+    state, metrics = jax.jit(trainer.run_chunk)(state)
+    assert np.isfinite(np.asarray(metrics["low/critic_loss"])).all()

@@ -5,8 +5,9 @@ ARE its world position (no forward kinematics needed to observe it). Position ac
 slides; as in Fetch, each control step moves the target to `current position + a[:3] * 0.05 m`
 (re-anchoring at the current position means a blocked hand never winds up). The fingers are
 vertical capsules on slide joints along +y and -y: opening q in [0, 0.045] per finger, so the gap
-between the pads is 2 q. The floor of the z slide keeps the pads just above the table top, which
-stops the hand at the table without finger-table contact pairs (constraint rows are the cost).
+between the pads is 2 q; an equality keeps the two openings equal, as in a parallel gripper.
+The floor of the z slide keeps the pads just above the table top, which stops the hand at the
+table without finger-table contact pairs (constraint rows are the cost).
 """
 
 from __future__ import annotations
@@ -28,8 +29,8 @@ WORK_HIGH = np.array([1.55, 1.02, 0.70])
 
 ACTION_SCALE = 0.05  # metres of target motion per control step at |a| = 1
 FINGER_RADIUS = 0.008
-FINGER_HALF_LENGTH = 0.018
-FINGER_OFFSET_Z = 0.005  # capsule centre above the grip point
+FINGER_HALF_LENGTH = 0.012
+FINGER_OFFSET_Z = 0.0  # capsule centre above the grip point
 FINGER_MAX = 0.045  # opening of one finger, m
 # Lowest grip point: the capsule bottoms end 1 mm above the table.
 HAND_FLOOR = TABLE_Z + FINGER_HALF_LENGTH + FINGER_RADIUS - FINGER_OFFSET_Z + 0.001
@@ -46,10 +47,10 @@ HAND_MASS = 1.0
 FINGER_MASS = 0.05
 
 # Contact settings that held a 0.1 kg cube in MJX (see the reference notes).
-CONTACT_ATTRS = (
-    'condim="3" friction="1 1 0.005 0.0001 0.0001" solref="0.01 1" '
-    'solimp="0.95 0.99 0.001 0.5 2"'
-)
+CONTACT_ATTRS = 'condim="3" solref="0.01 1" solimp="0.95 0.99 0.001 0.5 2"'
+# Object-table sliding friction. A cube pushed at height h tips once h > half-width / friction:
+# at 1.0 a push at mid-height is on that edge (and tipped cubes in trials), so objects slide at 0.5.
+TABLE_FRICTION = 0.5
 FINGER_GEOMS = ("finger_l", "finger_r")
 
 
@@ -74,7 +75,7 @@ def table_xml() -> str:
         f'<geom name="table" type="plane" pos="{cx} {cy} {TABLE_Z}" size="{hx} {hy} 0.01" '
         'rgba="0.6 0.5 0.4 1"/>'
         f'<geom name="table_slab" type="box" pos="{cx} {cy} {TABLE_Z - 0.2}" '
-        f'size="{hx} {hy} 0.2" rgba="0.6 0.5 0.4 1" mass="0" group="1"/>'
+        f'size="{hx} {hy} 0.2" rgba="0.6 0.5 0.4 1" group="1"/>'
     )
 
 
@@ -127,9 +128,17 @@ def actuators_xml() -> str:
     return hand + fingers
 
 
-def contact_pair(geom1: str, geom2: str) -> str:
-    """One explicit contact pair with the shared settings."""
-    return f'<pair geom1="{geom1}" geom2="{geom2}" {CONTACT_ATTRS}/>'
+def equality_xml() -> str:
+    """Couples the fingers (one equality row): a free finger pair lets a held object slide out."""
+    return '<joint joint1="finger_l" joint2="finger_r" solref="0.02 1"/>'
+
+
+def contact_pair(geom1: str, geom2: str, friction: float = 1.0) -> str:
+    """One explicit contact pair with the shared settings and sliding `friction`."""
+    return (
+        f'<pair geom1="{geom1}" geom2="{geom2}" {CONTACT_ATTRS} '
+        f'friction="{friction} {friction} 0.005 0.0001 0.0001"/>'
+    )
 
 
 @dataclasses.dataclass(frozen=True)

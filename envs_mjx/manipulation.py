@@ -10,7 +10,6 @@ object linear velocity (3), object angular velocity (3, world frame), finger ope
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -24,13 +23,18 @@ from envs_mjx.base import Env, EnvConfig, Obs, State, goal_distance
 
 @dataclasses.dataclass(frozen=True)
 class ManipulationConfig(EnvConfig):
-    """Settings shared by the manipulation tasks; the physics is 0.01 s x 4 = 0.04 s per step."""
+    """Settings shared by the manipulation tasks.
+
+    The physics is 0.005 s x 8 = 0.04 s per control step (the demos solve 64/64 resets of each
+    task). At 0.01 s x 4 a pushed cube hops and slides on past where the pusher stops, and the
+    carried ring is lost: the demos then solved push 14/16 and hollow 3/16 (pick 16/16).
+    """
 
     horizon: int = 49  # the release uses 7 x 7 = 49 of its 50 steps
     subgoal_period: int = 7
     distance_threshold: float = 0.05
-    physics_dt: float = 0.01
-    n_substeps: int = 4
+    physics_dt: float = 0.005
+    n_substeps: int = 8
     fixed_positions: bool = False  # the release's fixed object start and goal
 
 
@@ -81,14 +85,14 @@ class ManipulationEnv(Env):
         """Bodies of the task (a free body named "object" and any fixed parts)."""
         raise NotImplementedError
 
-    def contact_pairs(self) -> list[tuple[str, str]]:
-        """Geom pairs that may touch; every other pair is ignored (contype = conaffinity = 0)."""
+    def contact_pairs(self) -> list[tuple[str, str, float]]:
+        """(geom, geom, friction) that may touch; all else never collides (contype 0)."""
         raise NotImplementedError
 
     def scene_xml(self) -> str:
         """The whole MJCF of the task."""
         dt = self.config.physics_dt
-        pairs = "".join(gripper.contact_pair(a, b) for a, b in self.contact_pairs())
+        pairs = "".join(gripper.contact_pair(*pair) for pair in self.contact_pairs())
         return (
             f'<mujoco model="{self.name}">'
             '<compiler angle="radian" autolimits="true"/>'
@@ -102,6 +106,7 @@ class ManipulationEnv(Env):
             '<body name="goal" mocap="true"><site name="goal" size="0.02" '
             'rgba="0 1 0 0.5"/></body>'
             "</worldbody>"
+            f"<equality>{gripper.equality_xml()}</equality>"
             f"<actuator>{gripper.actuators_xml()}</actuator>"
             f"<contact>{pairs}</contact>"
             "</mujoco>"
@@ -178,12 +183,41 @@ class ManipulationEnv(Env):
         reach = jnp.linalg.norm(grip - self.reach_point(state))
         return -reach - goal_distance(state.obs["achieved_goal"], state.obs["desired_goal"])
 
-    def _reset_data(self, key: jax.Array) -> tuple[mjx.Data, jax.Array, dict[str, Any]]:
-        raise NotImplementedError
-
 
 def table_box(margin: float, z_low: float, z_high: float) -> tuple[np.ndarray, np.ndarray]:
     """The box of positions `margin` inside the work area's xy, between z_low and z_high."""
     low = np.array([gripper.WORK_LOW[0] + margin, gripper.WORK_LOW[1] + margin, z_low])
     high = np.array([gripper.WORK_HIGH[0] - margin, gripper.WORK_HIGH[1] - margin, z_high])
     return low, high
+
+
+def grasp_and_carry(
+    observation: jax.Array,
+    grasp_point: jax.Array,
+    held_point: jax.Array,
+    held_target: jax.Array,
+    held_opening: float,
+    approach_height: float = 0.06,
+) -> jax.Array:
+    """A phase controller whose phase is read off the observation, so it is a pure function.
+
+    Phases: approach (fingers open, over `grasp_point` then straight down), close (at the grasp
+    point), carry (once both fingers have stopped on the object: move `held_point` to
+    `held_target`). Fingers narrower than `held_opening` but not shut count as holding.
+    """
+    grip = observation[:3]
+    fingers = observation[18:20]
+    rel = grasp_point - grip
+    dist_xy = jnp.linalg.norm(rel[:2])
+    near = (dist_xy < 0.02) & (jnp.abs(rel[2]) < 0.02)
+    held = near & jnp.all(fingers < held_opening) & jnp.all(fingers > 0.004)
+    # Descend only when over the grasp point, so the fingers straddle the object.
+    hover = grasp_point + jnp.array([0.0, 0.0, approach_height])
+    approach = jnp.where(dist_xy < 0.012, grasp_point, hover)
+    move = jnp.where(
+        held,
+        gripper.move_action(held_point, held_target, 0.8),
+        gripper.move_action(grip, jnp.where(near, grasp_point, approach), 1.2),
+    )
+    finger = jnp.where(near, -1.0, 1.0)
+    return jnp.concatenate([move, finger[None]]).astype(jnp.float32)

@@ -11,12 +11,17 @@ from typing import Any, ClassVar
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 from mujoco import mjx
 
 from envs_mjx import gripper
 from envs_mjx.base import State
-from envs_mjx.manipulation import ManipulationConfig, ManipulationEnv, sample_far, table_box
+from envs_mjx.manipulation import (
+    ManipulationConfig,
+    ManipulationEnv,
+    grasp_and_carry,
+    sample_far,
+    table_box,
+)
 
 BLOCK_HALF = 0.025
 BLOCK_MASS = 0.1
@@ -49,8 +54,10 @@ class PickPlace(ManipulationEnv):
             'rgba="0.2 0.4 0.9 1"/></body>'
         )
 
-    def contact_pairs(self) -> list[tuple[str, str]]:
-        return [("object", "table")] + [(f, "object") for f in gripper.FINGER_GEOMS]
+    def contact_pairs(self) -> list[tuple[str, str, float]]:
+        return [("object", "table", gripper.TABLE_FRICTION)] + [
+            (f, "object", 1.0) for f in gripper.FINGER_GEOMS
+        ]
 
     def _reset_data(self, key: jax.Array) -> tuple[mjx.Data, jax.Array, dict[str, Any]]:
         """Cube on the table within 0.15 m of the centre; goal above the table, >= 0.1 m away."""
@@ -68,45 +75,8 @@ class PickPlace(ManipulationEnv):
         return data, goal, {}
 
     def demo_action(self, state: State) -> jax.Array:
-        """Scripted: above the cube, descend open, close, then carry the cube to the goal."""
+        """Scripted: over the cube, down with open fingers, close, carry the cube to the goal."""
+        obj = self.object_pos(state.data)
         return grasp_and_carry(
-            state.obs["observation"], self.object_pos(state.data), state.obs["desired_goal"]
+            state.obs["observation"], obj, obj, state.obs["desired_goal"], BLOCK_HALF + 0.003
         )
-
-
-def grasp_and_carry(
-    observation: jax.Array,
-    grasp_point: jax.Array,
-    carry_target: jax.Array,
-    *,
-    held_opening: float = 0.8 * gripper.FINGER_MAX,
-    approach_height: float = 0.05,
-) -> jax.Array:
-    """Phase controller derived from the observation alone (so it is a pure function of state).
-
-    `grasp_point` is where the grip point must close; `carry_target` is where the grip point
-    should go once the object is held (a grip-point target, not an object target).
-    `held_opening` is the finger opening below which closed fingers count as holding.
-    """
-    grip = observation[:3]
-    fingers = observation[18:20]
-    rel = grasp_point - grip
-    aligned = jnp.linalg.norm(rel[:2]) < 0.012
-    at_grasp = aligned & (jnp.abs(rel[2]) < 0.012)
-    # Closed onto something: both fingers have moved in from open but stopped on the object.
-    closed = jnp.all(fingers < held_opening) & jnp.all(fingers > 0.004)
-    held = at_grasp & closed
-    # Approach from above: go over the grasp point first, then straight down.
-    hover = grasp_point + jnp.array([0.0, 0.0, approach_height])
-    approach_target = jnp.where(aligned, grasp_point, jnp.maximum(hover, grip * jnp.array([0, 0, 1])))
-    approach_target = approach_target.at[:2].set(grasp_point[:2])
-    move = jnp.where(
-        held,
-        gripper.move_action(grip, carry_target, 1.2),
-        jnp.where(at_grasp, gripper.move_action(grip, grasp_point), gripper.move_action(grip, approach_target, 1.2)),
-    )
-    finger = jnp.where(at_grasp, -1.0, 1.0)
-    return jnp.concatenate([move, finger[None]]).astype(jnp.float32)
-
-
-_ = np  # numpy kept for type hints of subgoal bounds in subclasses

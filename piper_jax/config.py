@@ -22,7 +22,17 @@ from flax import struct
 # Variants implemented by the trainer; `piper_jax.VARIANTS` lists every known one.
 HIERARCHICAL = ("hier", "piper", "piper_no_v", "piper_no_hr", "piper_no_target")
 FLAT = ("flat", "rflat")
-IMPLEMENTED_VARIANTS = ("hier", "flat")
+PIPER_VARIANTS = ("piper", "piper_no_v", "piper_no_hr", "piper_no_target")
+PREFERENCE_VARIANTS = (*PIPER_VARIANTS, "rflat")
+IMPLEMENTED_VARIANTS = (
+    "piper",
+    "piper_no_v",
+    "piper_no_hr",
+    "piper_no_target",
+    "hier",
+    "flat",
+    "rflat",
+)
 
 # Per-task numbers from the paper (Section 5.1) and the released code (facts file).
 TASK_PRESETS: dict[str, dict[str, Any]] = {
@@ -45,7 +55,7 @@ class TrainConfig:
     """Static, shape-defining settings of one training run (per seed)."""
 
     task: str = "maze"
-    variant: str = "hier"
+    variant: str = "piper"
     env_overrides: tuple[tuple[str, Any], ...] = ()
     # data collection
     num_envs: int = 1  # parallel envs per seed; one episode each per training step
@@ -73,14 +83,24 @@ class TrainConfig:
     use_demo: bool = True
     demo_batch_size: int = 128  # of the low_batch_size samples, this many come from the demo
     demo_candidates: int = 8
-    # preferences (the PIPER issue)
-    reward_batch_size: int = 50
+    # preferences (PIPER, its ablations and RFLAT)
+    reward_batch_size: int = 50  # trajectory pairs per reward-model gradient step
+    reward_updates_per_episode: int = 10
+    reward_hidden: tuple[int, ...] = (512, 512, 512)
+    reward_activation: str = "tanh"  # the paper's list; the release used relu
+    segment_length: int = 0  # steps per trajectory segment; 0 = whole episodes
+    value_estimate: str = "q1"  # V_L(s, g) as Q1 (release) or "min" of the twin Qs, one a ~ pi_L
+    reward_at: str = "current"  # r_hat(s_t, g*, g_t) (paper) or "next": (s_{t+k}, pi_H(s_{t+k}))
     # evaluation
     eval_episodes: int = 10  # per seed, deterministic policies, fresh episodes
 
     @property
     def hierarchical(self) -> bool:
         return self.variant in HIERARCHICAL
+
+    @property
+    def learns_reward(self) -> bool:
+        return self.variant in PREFERENCE_VARIANTS
 
     def validate(self) -> None:
         """Raises ValueError naming the offending field; called before anything compiles."""
@@ -95,7 +115,8 @@ class TrainConfig:
             )
         positive = (
             "num_envs total_env_steps steps_per_chunk updates_per_episode low_batch_size "
-            "high_batch_size demo_candidates eval_episodes reward_batch_size"
+            "high_batch_size demo_candidates eval_episodes reward_batch_size "
+            "reward_updates_per_episode"
         ).split()
         for name in positive:
             value = getattr(self, name)
@@ -111,6 +132,18 @@ class TrainConfig:
             raise ValueError(f"hidden: expected positive layer widths, got {self.hidden!r}")
         if self.activation not in ("relu", "tanh", "elu"):
             raise ValueError(f"activation: expected relu, tanh or elu, got {self.activation!r}")
+        if not self.reward_hidden or any(h <= 0 for h in self.reward_hidden):
+            raise ValueError(f"reward_hidden: expected positive widths, got {self.reward_hidden!r}")
+        if self.reward_activation not in ("relu", "tanh", "elu"):
+            raise ValueError(
+                f"reward_activation: expected relu, tanh or elu, got {self.reward_activation!r}"
+            )
+        if self.value_estimate not in ("q1", "min"):
+            raise ValueError(f"value_estimate: expected 'q1' or 'min', got {self.value_estimate!r}")
+        if self.reward_at not in ("current", "next"):
+            raise ValueError(f"reward_at: expected 'current' or 'next', got {self.reward_at!r}")
+        if self.segment_length < 0:
+            raise ValueError(f"segment_length: expected >= 0, got {self.segment_length!r}")
         if self.polyak_every not in ("step", "grad"):
             raise ValueError(f"polyak_every: expected 'step' or 'grad', got {self.polyak_every!r}")
         if not 0.0 < self.gamma < 1.0:
@@ -139,6 +172,7 @@ class HParams:
     reward_lr: jnp.ndarray
     entropy_coef: jnp.ndarray  # SAC's alpha (fixed unless auto_entropy); not PIPER's alpha
     polyak: jnp.ndarray  # target <- polyak * target + (1 - polyak) * online
+    reward_polyak: jnp.ndarray  # the same for the reward model; 0 = no target (piper_no_target)
     relabel_prob: jnp.ndarray  # HER 'future' probability, both levels
     pref_relabel_prob: jnp.ndarray  # hindsight goal probability in preference labels
     value_reg_weight: jnp.ndarray  # PIPER's alpha (primitive-informed regularisation)
@@ -147,8 +181,17 @@ class HParams:
     actor_loss_weight_with_demo: jnp.ndarray  # SAC actor-loss weight when a demo is used
 
 
-def default_hparams(task: str = "maze", **overrides: float) -> HParams:
-    """The paper's hyper-parameters for `task`, with `overrides` applied."""
+# Variants that differ from PIPER only in hyper-parameters (one compiled program runs them all).
+VARIANT_HPARAMS: dict[str, dict[str, float]] = {
+    "piper_no_v": {"value_reg_weight": 0.0},
+    "piper_no_hr": {"pref_relabel_prob": 0.0},
+    "piper_no_target": {"reward_polyak": 0.0},
+    "rflat": {"value_reg_weight": 0.0},
+}
+
+
+def default_hparams(task: str = "maze", variant: str = "piper", **overrides: float) -> HParams:
+    """The paper's hyper-parameters for `task` and `variant`, with `overrides` applied."""
     preset = TASK_PRESETS.get(task, {})
     values = {
         "actor_lr": 1e-3,
@@ -156,6 +199,7 @@ def default_hparams(task: str = "maze", **overrides: float) -> HParams:
         "reward_lr": 1e-3,
         "entropy_coef": 0.05,
         "polyak": 0.8,
+        "reward_polyak": 0.8,
         "relabel_prob": 0.8,
         "pref_relabel_prob": 0.8,
         "value_reg_weight": preset.get("value_reg_weight", 1e-5),
@@ -166,11 +210,12 @@ def default_hparams(task: str = "maze", **overrides: float) -> HParams:
     unknown = sorted(set(overrides) - set(values))
     if unknown:
         raise ValueError(f"unknown hparam(s) {unknown}; valid: {', '.join(sorted(values))}")
+    values.update(VARIANT_HPARAMS.get(variant, {}))
     values.update(overrides)
     return HParams(**{k: jnp.asarray(v, jnp.float32) for k, v in values.items()})
 
 
-def task_config(task: str, variant: str = "hier", **changes: Any) -> TrainConfig:
+def task_config(task: str, variant: str = "piper", **changes: Any) -> TrainConfig:
     """The paper's settings for `task` (budget, batch sizes, demo use), then `changes`."""
     preset = {
         k: v
@@ -180,19 +225,29 @@ def task_config(task: str, variant: str = "hier", **changes: Any) -> TrainConfig
     return TrainConfig(task=task, variant=variant, **preset).with_overrides(**changes)
 
 
-def quick_config(task: str = "maze", variant: str = "hier", **changes: Any) -> TrainConfig:
-    """A CPU-friendly setting: small networks and batches, a short budget."""
+# Easy settings of the quick preset, where a short CPU run shows learning.
+QUICK_ENV_OVERRIDES: dict[str, tuple[tuple[str, Any], ...]] = {
+    "maze": (("layout", "open"), ("goal_radius_cells", 3)),
+}
+
+
+def quick_config(task: str = "maze", variant: str = "piper", **changes: Any) -> TrainConfig:
+    """A CPU-friendly setting: small networks and batches, a short budget, an easy task."""
     base = task_config(task, variant)
     quick = {
+        "env_overrides": QUICK_ENV_OVERRIDES.get(task, ()),
         "num_envs": 2,
         "hidden": (64, 64),
+        "reward_hidden": (64, 64),
+        "reward_batch_size": 16,
+        "reward_updates_per_episode": 4,
         "low_batch_size": 128,
         "high_batch_size": 32,
         "demo_batch_size": 16,
         "updates_per_episode": 4,
-        "total_env_steps": 20 * 2 * 225,
-        "steps_per_chunk": 4,
-        "eval_episodes": 8,
+        "total_env_steps": 150_000,
+        "steps_per_chunk": 10,
+        "eval_episodes": 16,
     }
     quick.update(changes)
     return base.with_overrides(**quick)

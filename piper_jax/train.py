@@ -22,10 +22,12 @@ import jax.numpy as jnp
 from flax import struct
 
 import envs_mjx
-from piper_jax import buffers, her, hierarchy, sac
+from piper_jax import buffers, her, hierarchy, preferences, sac
 from piper_jax.buffers import BufferState
 from piper_jax.config import HParams, TrainConfig
 from piper_jax.hierarchy import LowEpisode
+from piper_jax.preferences import RewardState
+from piper_jax.reward_learning import make_reward_learner
 
 
 @struct.dataclass
@@ -37,6 +39,7 @@ class TrainState:
     low_buffer: BufferState
     high_buffer: BufferState | None
     demo_buffer: BufferState | None  # one scripted demonstration, in the low-level format
+    reward: RewardState | None  # the learned reward model (PIPER variants and RFLAT)
     key: jax.Array
     step: jax.Array  # training steps done
     env_steps: jax.Array  # environment steps collected
@@ -66,7 +69,6 @@ def _level_specs(config: TrainConfig, env: envs_mjx.Env) -> tuple[sac.SACSpec, s
         hidden=tuple(config.hidden),
         activation=config.activation,
         gamma=config.gamma,
-        q_max=0.0,
         norm_eps=config.norm_eps,
         norm_clip=config.norm_clip,
         obs_clip=config.obs_clip,
@@ -74,13 +76,21 @@ def _level_specs(config: TrainConfig, env: envs_mjx.Env) -> tuple[sac.SACSpec, s
         log_std_min=config.log_std_min,
         log_std_max=config.log_std_max,
     )
-    low = sac.SACSpec(action_size=env.action_size, q_min=-horizon_return, **common)
+    learned = config.learns_reward  # rewards in (-1, 1) from the tanh reward model
+    learned_range = dict(q_min=-horizon_return, q_max=horizon_return)
+    low_range = (
+        learned_range
+        if learned and not config.hierarchical
+        else dict(q_min=-horizon_return, q_max=0.0)
+    )
+    low = sac.SACSpec(action_size=env.action_size, **low_range, **common)
     if not config.hierarchical:
         return low, None
     # HIER's high-level reward sums k sparse rewards per step.
-    high = sac.SACSpec(
-        action_size=env.goal_size, q_min=-env.subgoal_period * horizon_return, **common
+    high_range = (
+        learned_range if learned else dict(q_min=-env.subgoal_period * horizon_return, q_max=0.0)
     )
+    high = sac.SACSpec(action_size=env.goal_size, **high_range, **common)
     return low, high
 
 
@@ -98,6 +108,10 @@ def make_train(config: TrainConfig) -> Trainer:
     grad_steps = config.updates_per_episode * n_envs
     low_agent_batch = config.low_batch_size - (config.demo_batch_size if use_demo else 0)
     reward_fn = env.compute_reward
+    learner = (
+        make_reward_learner(config, env, low_spec, high_spec) if config.learns_reward else None
+    )
+    reward_steps = config.reward_updates_per_episode * n_envs
 
     def _rollout(state: TrainState, key: jax.Array, random_actions, deterministic: bool, count):
         keys = jax.random.split(key, count)
@@ -125,7 +139,7 @@ def make_train(config: TrainConfig) -> Trainer:
     zeros_like = lambda tree: jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), tree)
 
     def init(key: jax.Array, hparams: HParams) -> TrainState:
-        k_levels, k_demo, key = jax.random.split(key, 3)
+        k_levels, k_demo, k_reward, key = jax.random.split(key, 4)
         low, high = init_levels(k_levels, hparams)
         example = zeros_like(episode_shape)
         low_buffer = buffers.init(hierarchy.low_record(example), capacity)
@@ -150,6 +164,7 @@ def make_train(config: TrainConfig) -> Trainer:
             low_buffer=low_buffer,
             high_buffer=high_buffer,
             demo_buffer=demo_buffer,
+            reward=learner.init(k_reward) if learner else None,
             key=key,
             step=jnp.int32(0),
             env_steps=jnp.int32(0),
@@ -189,6 +204,11 @@ def make_train(config: TrainConfig) -> Trainer:
         hp = state.hparams
         k_low_batch, k_low, k_high_batch, k_high = jax.random.split(key, 4)
         batch, demo = _low_batches(state, k_low_batch)
+        if learner is not None and high_spec is None:  # RFLAT: the flat agent's reward is learned
+            k_low_batch, k_rel = jax.random.split(k_low_batch)
+            batch = batch.replace(reward=learner.relabel(state.reward, state.low, batch, k_rel))
+            if demo is not None:
+                demo = demo.replace(reward=learner.relabel(state.reward, state.low, demo, k_rel))
         low, metrics = sac.update(low_spec, state.low, batch, k_low, hp, jnp.float32(0.0), demo)
         metrics = {f"low/{m}": v for m, v in metrics.items()}
         state = state.replace(low=low)
@@ -210,6 +230,14 @@ def make_train(config: TrainConfig) -> Trainer:
             state = _polyak(state)
         return state, metrics
 
+    def reward_step(state: TrainState, key: jax.Array) -> tuple[TrainState, dict]:
+        level = state.high if high_spec is not None else state.low
+        buf = state.high_buffer if high_spec is not None else state.low_buffer
+        reward, metrics = learner.update(state.reward, key, buf, state.low, level, state.hparams)
+        if config.polyak_every == "grad":
+            reward = preferences.polyak_update(reward, state.hparams.reward_polyak)
+        return state.replace(reward=reward), {f"reward/{m}": v for m, v in metrics.items()}
+
     def _polyak(state: TrainState) -> TrainState:
         p = state.hparams.polyak
         low = sac.polyak_update(state.low, p)
@@ -226,10 +254,19 @@ def make_train(config: TrainConfig) -> Trainer:
             state = state.replace(
                 high_buffer=buffers.add(state.high_buffer, hierarchy.high_record(ep, k))
             )
+        reward_metrics = {}
+        if learner is not None:  # reward learning first, then policy learning (Algorithm 1)
+            k_grad, k_reward = jax.random.split(k_grad)
+            state, reward_metrics = jax.lax.scan(
+                reward_step, state, jax.random.split(k_reward, reward_steps)
+            )
+            if config.polyak_every == "step":
+                reward = preferences.polyak_update(state.reward, state.hparams.reward_polyak)
+                state = state.replace(reward=reward)
         state, metrics = jax.lax.scan(grad_step, state, jax.random.split(k_grad, grad_steps))
         if config.polyak_every == "step":
             state = _polyak(state)
-        metrics = jax.tree.map(jnp.mean, metrics)
+        metrics = jax.tree.map(jnp.mean, {**metrics, **reward_metrics})
         state = state.replace(
             key=key, step=state.step + 1, env_steps=state.env_steps + steps_per_train_step
         )

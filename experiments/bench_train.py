@@ -1,0 +1,183 @@
+"""Trainer throughput: SAC updates/s against vmapped seeds and precision, and whole training steps.
+
+1. SAC updates: one level's `sac.update` (actor + twin critics, the paper's 3 x 512, batch 1024) in
+   a jitted scan, vmapped over 1, 8, 64 seeds, at matmul precision "highest" (true float32) and
+   "default" (TF32 on Hopper). FLOPs per update are XLA's count of the compiled program; the
+   card's matmul rate is measured in the same run (an 8192^3 product, bf16 and f32).
+2. Training steps: `run_chunk` of the paper's maze configuration (HIER), vmapped over seeds:
+   env steps/s per seed and summed over seeds, compile time apart.
+
+    python -m experiments.bench_train --seeds 1 8 64 --out experiments/results/bench_train.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import time
+
+import jax
+import jax.numpy as jnp
+
+import piper_jax as pj
+from piper_jax import sac
+
+
+def _timed(fn, *args, repeats: int = 3) -> tuple[float, float, object]:
+    """(compile seconds, best run seconds, compiled) of a jitted `fn(*args)`."""
+    t0 = time.perf_counter()
+    compiled = jax.jit(fn).lower(*args).compile()
+    compile_s = time.perf_counter() - t0
+    jax.block_until_ready(compiled(*args))
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(compiled(*args))
+        best = min(best, time.perf_counter() - t0)
+    return compile_s, best, compiled
+
+
+def _flops(compiled) -> float | None:
+    try:
+        cost = compiled.cost_analysis()
+        cost = cost[0] if isinstance(cost, list) else cost
+        return float(cost.get("flops", 0.0)) or None
+    except Exception:
+        return None
+
+
+def matmul_rate(dtype, n: int = 8192) -> float:
+    """Measured FLOP/s of an n^3 matrix product in `dtype`."""
+    a = jax.random.normal(jax.random.PRNGKey(0), (n, n), dtype)
+    b = jax.random.normal(jax.random.PRNGKey(1), (n, n), dtype)
+    fn = lambda a, b: (a @ b).sum()
+    _, best, _ = _timed(fn, a, b, repeats=5)
+    return 2 * n**3 / best
+
+
+def bench_updates(seeds: int, precision: str, updates: int = 50, batch: int = 1024) -> dict:
+    """Seed-updates/s of one SAC level (maze low level sizes) vmapped over `seeds`."""
+    spec = sac.SACSpec(
+        obs_size=113,
+        goal_size=3,
+        action_size=4,
+        hidden=(512, 512, 512),
+        activation="relu",
+        gamma=0.99,
+        q_min=-100.0,
+        q_max=0.0,
+        norm_eps=0.01,
+        norm_clip=5.0,
+        obs_clip=200.0,
+    )
+    hp = pj.default_hparams("maze")
+
+    def run(key):
+        state = sac.init(spec, key, hp.entropy_coef)
+        k = jax.random.split(key, 4)
+        tr = sac.Transition(
+            obs=jax.random.normal(k[0], (batch, 113)),
+            goal=jax.random.normal(k[1], (batch, 3)),
+            action=jax.random.uniform(k[2], (batch, 4), minval=-1, maxval=1),
+            reward=-jnp.ones((batch,)),
+            next_obs=jax.random.normal(k[3], (batch, 113)),
+        )
+
+        def body(s, kk):
+            s, m = sac.update(spec, s, tr, kk, hp, jnp.float32(0.0))
+            return s, m["critic_loss"]
+
+        return jax.lax.scan(body, state, jax.random.split(key, updates))[1]
+
+    keys = jax.random.split(jax.random.PRNGKey(0), seeds)
+    with jax.default_matmul_precision(precision):
+        compile_s, best, compiled = _timed(jax.vmap(run), keys)
+    flops = _flops(compiled)
+    rate = seeds * updates / best
+    return {
+        "bench": "sac_update",
+        "seeds": seeds,
+        "precision": precision,
+        "batch": batch,
+        "compile_s": round(compile_s, 2),
+        "seed_updates_per_s": rate,
+        "flops_per_update": flops / (seeds * updates) if flops else None,
+        "achieved_flops": flops / best if flops else None,
+    }
+
+
+def bench_training(seeds: int, precision: str, chunk_steps: int = 4) -> dict:
+    """Env steps/s of the paper's maze HIER training step, vmapped over `seeds`."""
+    cfg = pj.task_config("maze", "hier", steps_per_chunk=chunk_steps, total_env_steps=10**6)
+    trainer = pj.make_train(cfg)
+    hp = pj.stack_hparams([pj.default_hparams("maze")] * seeds)
+    keys = jax.random.split(jax.random.PRNGKey(0), seeds)
+    with jax.default_matmul_precision(precision):
+        state = jax.jit(jax.vmap(trainer.init))(keys, hp)
+        t0 = time.perf_counter()
+        compiled = jax.jit(jax.vmap(trainer.run_chunk)).lower(state).compile()
+        compile_s = time.perf_counter() - t0
+        state, _ = jax.block_until_ready(compiled(state))
+        t0 = time.perf_counter()
+        state, _ = jax.block_until_ready(compiled(state))
+        run_s = time.perf_counter() - t0
+    per_seed = trainer.env_steps_per_chunk / run_s
+    return {
+        "bench": "train_step",
+        "task": "maze",
+        "variant": "hier",
+        "seeds": seeds,
+        "precision": precision,
+        "compile_s": round(compile_s, 2),
+        "env_steps_per_s_per_seed": per_seed,
+        "seed_env_steps_per_s": per_seed * seeds,
+        "training_steps_per_s": chunk_steps / run_s,
+        "grad_steps_per_training_step": cfg.updates_per_episode * cfg.num_envs,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="bench_train", description=__doc__)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[1, 8, 64])
+    parser.add_argument("--train-seeds", type=int, nargs="+", default=[1, 8, 64])
+    parser.add_argument("--precisions", nargs="+", default=["highest", "default"])
+    parser.add_argument("--out", default=None)
+    args = parser.parse_args(argv)
+    dev = jax.devices()[0]
+    meta = {
+        "date": datetime.date.today().isoformat(),
+        "device": getattr(dev, "device_kind", dev.platform),
+        "jax": jax.__version__,
+    }
+    if jax.default_backend() == "gpu":
+        meta["matmul_bf16_flops"] = matmul_rate(jnp.bfloat16)
+        with jax.default_matmul_precision("highest"):
+            meta["matmul_f32_highest_flops"] = matmul_rate(jnp.float32)
+        with jax.default_matmul_precision("default"):
+            meta["matmul_f32_default_flops"] = matmul_rate(jnp.float32)
+    print(json.dumps(meta), flush=True)
+    rows = []
+    for precision in args.precisions:
+        for seeds in args.seeds:
+            r = bench_updates(seeds, precision)
+            rows.append(r)
+            print(json.dumps(r), flush=True)
+    for precision in args.precisions:
+        for seeds in args.train_seeds:
+            r = bench_training(seeds, precision)
+            rows.append(r)
+            print(json.dumps(r), flush=True)
+    if args.out:
+        os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+        with open(args.out, "w") as f:
+            json.dump({"meta": meta, "rows": rows}, f, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    from envs_mjx import _jax_setup
+
+    _jax_setup.configure()
+    raise SystemExit(main())

@@ -1,10 +1,12 @@
 """Environment throughput: env steps/s per task and batch size, compile time apart, with peers.
 
-What is timed: a jitted, vmapped `lax.scan` of `--steps` env steps with the task's scripted
-controller in the loop (full env logic: action clipping, substeps, observations, reward, success),
-after a warm-up call; compile time is measured apart. Peers in the same run: the same MJCF stepped
-by MuJoCo's C engine from a Python loop (one thread, random controls, physics only: a lower bound on
-what a CPU loop costs) and, where available, `mujoco.rollout` over a batch with threads.
+What is timed: a jitted, vmapped `lax.scan` of `--steps` env steps (default: one episode, T) with
+the task's scripted controller in the loop (full env logic: action clipping, substeps,
+observations, reward, success), after a warm-up call from reset whose final success is reported
+as `demo_success` (the settings must still let the demos succeed); compile time is apart.
+Peers in the same run: the same MJCF stepped by MuJoCo's C engine from a Python loop (one
+thread, random controls, physics only: a lower bound on what a CPU loop costs) and, where
+available, `mujoco.rollout` over a batch with threads.
 
     python -m experiments.bench_envs --tasks maze push --batches 1 1024 4096 --out results.json
 """
@@ -47,7 +49,8 @@ def bench_mjx(env: envs_mjx.Env, batch: int, steps: int, seed: int = 0) -> dict:
     t0 = time.perf_counter()
     compiled = jax.jit(jax.vmap(rollout)).lower(state).compile()
     compile_s = time.perf_counter() - t0
-    out = jax.block_until_ready(compiled(state))  # warm-up (first run allocates)
+    out = jax.block_until_ready(compiled(state))  # warm-up: a whole episode from reset
+    demo_success = float(jnp.mean(out.success)) if steps >= env.horizon else None
     t0 = time.perf_counter()
     out = jax.block_until_ready(compiled(out))
     run_s = time.perf_counter() - t0
@@ -59,6 +62,7 @@ def bench_mjx(env: envs_mjx.Env, batch: int, steps: int, seed: int = 0) -> dict:
         "run_s": run_s,
         "env_steps_per_s": batch * steps / run_s,
         "finite": finite,
+        "demo_success": demo_success,
     }
 
 
@@ -123,7 +127,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="piper-jax bench", description=__doc__)
     parser.add_argument("--tasks", nargs="+", default=list(envs_mjx.TASKS))
     parser.add_argument("--batches", nargs="+", type=int, default=None)
-    parser.add_argument("--steps", type=int, default=50)
+    parser.add_argument("--steps", type=int, default=0, help="steps per scan; 0 = the horizon T")
     parser.add_argument("--peer-steps", type=int, default=2000)
     parser.add_argument("--threads", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--out", default=None, help="JSON file for the raw numbers")
@@ -150,7 +154,7 @@ def main(argv: list[str] | None = None) -> int:
         if peer_rollout:
             print(f"{task}: {json.dumps(peer_rollout)}", flush=True)
         for batch in batches:
-            r = bench_mjx(env, batch, args.steps)
+            r = bench_mjx(env, batch, args.steps or env.horizon)
             r.update(task=task, peer_c=peer["env_steps_per_s"])
             if peer_rollout and "env_steps_per_s" in peer_rollout:
                 r["peer_rollout"] = peer_rollout["env_steps_per_s"]
@@ -159,7 +163,7 @@ def main(argv: list[str] | None = None) -> int:
             print(
                 f"{task:10s} batch {batch:6d}: {r['env_steps_per_s']:12.0f} env steps/s "
                 f"(x{r['ratio_vs_c']:.1f} vs C loop), compile {r['compile_s']}s, "
-                f"finite={r['finite']}",
+                f"finite={r['finite']}, demo success {r['demo_success']}",
                 flush=True,
             )
     if args.out:

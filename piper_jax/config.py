@@ -75,6 +75,9 @@ class TrainConfig:
     # SAC
     gamma: float = 0.99
     auto_entropy: bool = False
+    # Critic targets are clipped to the return range the level's reward implies; a learned reward
+    # is only defined up to a shift (Bradley-Terry), so its range can be widened by this factor.
+    learned_q_clip_scale: float = 10.0
     polyak_every: str = "step"  # "step" (release) or "grad" (Algorithm 1)
     norm_eps: float = 0.01
     norm_clip: float = 5.0

@@ -77,7 +77,8 @@ def _level_specs(config: TrainConfig, env: envs_mjx.Env) -> tuple[sac.SACSpec, s
         log_std_max=config.log_std_max,
     )
     learned = config.learns_reward  # rewards in (-1, 1) from the tanh reward model
-    learned_range = dict(q_min=-horizon_return, q_max=horizon_return)
+    scale = config.learned_q_clip_scale
+    learned_range = dict(q_min=-scale * horizon_return, q_max=scale * horizon_return)
     low_range = (
         learned_range
         if learned and not config.hierarchical

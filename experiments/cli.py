@@ -1,11 +1,24 @@
-"""The `piper-jax` command line."""
+"""The `piper-jax` command line: train, sweep, eval, resume, plot, render, bench, tasks, variants.
+
+Bad input (unknown task or variant, bad numbers, duplicate seeds, an existing --out, a corrupt
+checkpoint, an unknown --set key) is reported as one line on stderr with exit code 2.
+"""
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from experiments.errors import UsageError
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (exit 2) instead of a usage dump."""
+
+    def error(self, message: str):
+        print(f"{self.prog}: error: {message}", file=sys.stderr)
+        raise SystemExit(2)
 
 
 def _positive_int(text: str) -> int:
@@ -18,116 +31,244 @@ def _positive_int(text: str) -> int:
     return value
 
 
-def _cmd_tasks(args: argparse.Namespace) -> int:
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer seed, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a non-negative seed, got {value}")
+    return value
+
+
+def _check_names(kind: str, names: list[str], valid: tuple[str, ...]) -> None:
+    for name in names:
+        if name not in valid:
+            raise UsageError(f"unknown {kind} {name!r}; valid: {', '.join(valid)}")
+
+
+def _cmd_tasks(args) -> int:
     import envs_mjx
 
     for name in envs_mjx.TASKS:
         env = envs_mjx.make(name)
         print(
-            f"{name:11s} T={env.horizon:<4d} k={env.subgoal_period:<3d} "
+            f"{name:11s} T={env.horizon:<4d} k={env.subgoal_period:<3d} n={env.num_subgoals:<3d}"
             f"eps={env.distance_threshold:<5g} obs={env.observation_size:<4d} "
-            f"goal={env.goal_size} action={env.action_size} dt={env.dt:g}s"
+            f"goal={env.goal_size} action={env.action_size} control={env.dt:g}s"
         )
     return 0
 
 
-def _cmd_train(args: argparse.Namespace) -> int:
-    from experiments import train_run
-
-    return train_run.run(args)
-
-
-def _cmd_plot(args: argparse.Namespace) -> int:
-    import os
-
-    from experiments import plots
-
-    for d in args.runs:
-        if not os.path.isfile(os.path.join(d, "metrics.jsonl")):
-            raise UsageError(f"{d!r} is not a run directory (no metrics.jsonl)")
-    plots.success_plot(args.runs, args.out)
-    print(f"wrote {args.out}")
-    return 0
-
-
-def _cmd_variants(args: argparse.Namespace) -> int:
+def _cmd_variants(args) -> int:
     import piper_jax
 
+    notes = {
+        "piper": "PIPER: PiL preferences + hindsight goals + value regulariser + target reward",
+        "piper_no_v": "PIPER without the value regulariser (alpha = 0)",
+        "piper_no_hr": "PIPER without hindsight goals in the preference labels",
+        "piper_no_target": "PIPER relabelling with the online reward model (no target network)",
+        "hier": "two-level SAC, high level rewarded by the summed sparse env reward",
+        "flat": "single-level SAC with hindsight relabelling",
+        "rflat": "single-level SAC on a PiL-preference reward model with target network",
+    }
     for name in piper_jax.VARIANTS:
         kind = "two-level" if name in piper_jax.HIERARCHICAL else "single-level"
-        print(f"{name:16s} {kind}")
+        print(f"{name:16s} {kind:13s} {notes.get(name, '')}")
     return 0
 
 
-def _cmd_demo(args: argparse.Namespace) -> int:
+def _cmd_train(args) -> int:
+    from experiments import train_run
+
+    if args.resume is None:
+        _check_train_names(args)
+    return train_run.run(_fill_defaults(args))
+
+
+def _check_train_names(args) -> None:
+    import envs_mjx
+    import piper_jax
+
+    _check_names("task", [args.task or "maze"], envs_mjx.TASKS)
+    _check_names("variant", [args.variant or "piper"], piper_jax.VARIANTS)
+
+
+def _fill_defaults(args):
+    if args.resume is None:
+        args.task = args.task or "maze"
+        args.variant = args.variant or "piper"
+        args.seeds = args.seeds or [0]
+    else:
+        args.seeds = args.seeds or []
+    args.preset = args.preset or "quick"
+    return args
+
+
+def _cmd_resume(args) -> int:
+    from experiments import train_run
+
+    return train_run.resume(args.run)
+
+
+def _cmd_sweep(args) -> int:
+    import envs_mjx
+    import piper_jax
+    from experiments import sweep
+
+    _check_names("task", args.tasks, envs_mjx.TASKS)
+    _check_names("variant", args.variants, piper_jax.VARIANTS)
+    if len(set(args.seeds)) != len(args.seeds):
+        raise UsageError(f"--seeds has duplicates: {args.seeds}")
+    args.preset = args.preset or "quick"
+    return sweep.run(args)
+
+
+def _cmd_eval(args) -> int:
+    from experiments import evaluate_run
+
+    return evaluate_run.run(args.run, args.episodes)
+
+
+def _cmd_plot(args) -> int:
+    from experiments import plots
+
+    dirs = []
+    for d in args.runs:
+        found = [root for root, _, files in os.walk(d) if "metrics.jsonl" in files]
+        if not found:
+            raise UsageError(f"{d!r} holds no run directory (no metrics.jsonl)")
+        dirs.extend(sorted(found))
+    if plots.success_plot(dirs, args.out, title=args.title):
+        print(f"wrote {args.out} from {len(dirs)} run director{'y' if len(dirs) == 1 else 'ies'}")
+    return 0
+
+
+def _cmd_render(args) -> int:
+    from experiments import render
+
+    return render.run(args.run, args.out, member=args.member, seed=args.seed)
+
+
+def _cmd_demo(args) -> int:
+    import envs_mjx
     from experiments import demo_run
 
+    _check_names("task", [args.task], envs_mjx.TASKS)
     return demo_run.run(args.task, args.episodes, args.out, args.seed)
 
 
-def _cmd_bench(args: argparse.Namespace) -> int:
-    from experiments import bench_envs
+def _cmd_bench(args) -> int:
+    from experiments import bench_envs, bench_train
 
+    if args.what == "train":
+        return bench_train.main(args.rest)
     return bench_envs.main(args.rest)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="piper-jax", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("tasks", help="list the tasks and their numbers")
-    p.set_defaults(fn=_cmd_tasks)
-    p = sub.add_parser("train", help="train all seeds of a task/variant in one process")
-    p.add_argument("--task", default="maze")
-    p.add_argument("--variant", default="piper")
-    p.add_argument("--seeds", type=int, nargs="+", default=[0])
-    p.add_argument("--out", required=True)
-    p.add_argument("--preset", choices=["quick", "paper"], default="quick")
-    p.add_argument("--total-steps", type=_positive_int, default=None)
+def _add_run_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--seeds", type=_seed, nargs="+", default=None)
+    p.add_argument("--preset", choices=["quick", "paper"], default=None)
+    p.add_argument(
+        "--total-steps", type=_positive_int, default=None, help="environment steps per seed"
+    )
     p.add_argument("--num-envs", type=_positive_int, default=None)
-    p.add_argument("--eval-every", type=_positive_int, default=None)
+    p.add_argument(
+        "--eval-every",
+        type=_positive_int,
+        default=None,
+        help="environment steps per seed between evaluations",
+    )
     p.add_argument("--eval-episodes", type=_positive_int, default=None)
-    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="config or hparam field")
-    p.add_argument("--overwrite", action="store_true")
+    p.add_argument(
+        "--checkpoint-every",
+        type=_positive_int,
+        default=None,
+        help="environment steps per seed between checkpoints (default: 10 per run)",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="a TrainConfig or HParams field, e.g. --set actor_lr=3e-4",
+    )
+    p.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="piper-jax", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    p = sub.add_parser("train", help="train all seeds of a task/variant in one process")
+    p.add_argument("--task", default=None)
+    p.add_argument("--variant", default=None)
+    p.add_argument("--out", default=None)
+    p.add_argument("--resume", default=None, metavar="DIR", help="continue the run in DIR")
+    _add_run_options(p)
     p.set_defaults(fn=_cmd_train)
-    p = sub.add_parser("plot", help="success curves of one or more runs")
+
+    p = sub.add_parser("sweep", help="every task x variant x seed; shared programs run together")
+    p.add_argument("--tasks", nargs="+", required=True)
+    p.add_argument("--variants", nargs="+", required=True)
+    p.add_argument("--out", required=True)
+    _add_run_options(p)
+    p.set_defaults(fn=_cmd_sweep, seeds=[0])
+
+    p = sub.add_parser("resume", help="continue a run from its last checkpoint")
+    p.add_argument("--run", required=True)
+    p.set_defaults(fn=_cmd_resume)
+
+    p = sub.add_parser("eval", help="evaluate the last checkpoint of a run")
+    p.add_argument("--run", required=True)
+    p.add_argument("--episodes", type=_positive_int, default=100)
+    p.set_defaults(fn=_cmd_eval)
+
+    p = sub.add_parser("plot", help="success curves of one or more runs or sweeps")
     p.add_argument("runs", nargs="+")
     p.add_argument("--out", required=True)
+    p.add_argument("--title", default=None)
     p.set_defaults(fn=_cmd_plot)
-    p = sub.add_parser("variants", help="list the variants")
-    p.set_defaults(fn=_cmd_variants)
+
+    p = sub.add_parser("render", help="render one evaluation episode of a run (gif or mp4)")
+    p.add_argument("--run", required=True)
+    p.add_argument("--out", required=True)
+    p.add_argument("--member", type=int, default=0, help="index of the (variant, seed) run")
+    p.add_argument("--seed", type=_seed, default=0)
+    p.set_defaults(fn=_cmd_render)
+
     p = sub.add_parser("demo", help="roll out the scripted controller; write metrics and a plot")
     p.add_argument("--task", default="maze")
     p.add_argument("--episodes", type=_positive_int, default=8)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=_seed, default=0)
     p.add_argument("--out", default="runs/demo")
     p.set_defaults(fn=_cmd_demo)
-    p = sub.add_parser("bench", help="environment throughput (experiments/bench_envs.py)")
+
+    p = sub.add_parser("bench", help="benchmarks: `bench envs ...` or `bench train ...`")
+    p.add_argument("what", choices=["envs", "train"])
     p.add_argument("rest", nargs=argparse.REMAINDER)
     p.set_defaults(fn=_cmd_bench)
+
+    p = sub.add_parser("tasks", help="list the tasks and their numbers")
+    p.set_defaults(fn=_cmd_tasks)
+    p = sub.add_parser("variants", help="list the variants")
+    p.set_defaults(fn=_cmd_variants)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    if getattr(args, "task", None) is not None:
-        import envs_mjx
-
-        if args.task not in envs_mjx.TASKS:
-            print(
-                f"piper-jax: error: unknown task {args.task!r}; valid: {', '.join(envs_mjx.TASKS)}",
-                file=sys.stderr,
-            )
-            return 2
-    if getattr(args, "variant", None) is not None:
-        import piper_jax
-
-        if args.variant not in piper_jax.VARIANTS:
-            print(
-                f"piper-jax: error: unknown variant {args.variant!r}; valid: "
-                f"{', '.join(piper_jax.VARIANTS)}",
-                file=sys.stderr,
-            )
-            return 2
+    if args.command == "render":
+        os.environ.setdefault("MUJOCO_GL", "egl")  # headless; GLFW needs a display
+    try:
+        import mujoco  # noqa: F401  (fails at import when MUJOCO_GL names a missing GL)
+    except Exception as err:
+        gl = os.environ.get("MUJOCO_GL", "(unset)")
+        print(
+            f"piper-jax: error: cannot import mujoco with MUJOCO_GL={gl} "
+            f"({type(err).__name__}: {err}); unset it or use MUJOCO_GL=egl",
+            file=sys.stderr,
+        )
+        return 2
     from envs_mjx import _jax_setup
 
     _jax_setup.configure()

@@ -6,12 +6,14 @@ A run directory holds `config.json` (everything needed to re-run, plus versions 
 
 from __future__ import annotations
 
+import argparse
 import ast
 import contextlib
 import dataclasses
-import json
 import os
 import platform
+import shutil
+import sys
 import time
 from typing import Any
 
@@ -20,8 +22,9 @@ import jax.numpy as jnp
 import numpy as np
 
 import piper_jax as pj
-from experiments import plots
+from experiments import plots, run_dir
 from experiments.errors import UsageError
+from experiments.run_dir import Checkpoints
 
 HPARAM_FIELDS = tuple(f.name for f in dataclasses.fields(pj.HParams))
 CONFIG_FIELDS = tuple(f.name for f in dataclasses.fields(pj.TrainConfig))
@@ -92,87 +95,212 @@ def _versions() -> dict[str, str]:
 
 
 def prepare_out_dir(out: str, overwrite: bool) -> None:
-    """Refuses an existing non-empty directory unless `overwrite`."""
-    if os.path.isdir(out) and os.listdir(out) and not overwrite:
-        raise UsageError(f"--out {out!r} exists and is not empty (use --overwrite or --resume)")
+    """Refuses an existing non-empty directory unless `overwrite` (then empties it)."""
+    if os.path.isdir(out) and os.listdir(out):
+        if not overwrite:
+            raise UsageError(f"--out {out!r} exists and is not empty (use --overwrite or --resume)")
+        shutil.rmtree(out)
     os.makedirs(out, exist_ok=True)
 
 
+@dataclasses.dataclass
+class Run:
+    """What the training loop needs: the trainer, seeds, hparams, directory and schedule."""
+
+    out: str
+    trainer: pj.Trainer
+    members: list[tuple[str, int]]  # (variant, seed) of each vmapped member
+    hparams: pj.HParams
+    checkpoint_every: int  # chunks between checkpoints
+
+    @property
+    def seeds(self) -> list[int]:
+        return [seed for _, seed in self.members]
+
+    def init_state(self) -> pj.TrainState:
+        keys = jnp.stack([jax.random.PRNGKey(s) for s in self.seeds])
+        return jax.jit(jax.vmap(self.trainer.init))(keys, self.hparams)
+
+
+def _hparams(cfg: pj.TrainConfig, changes: dict, members: list[tuple[str, int]]) -> pj.HParams:
+    """Stacked hparams, one per member: each member's variant defaults, then `changes`."""
+    return pj.stack_hparams(
+        [pj.default_hparams(cfg.task, variant, **changes) for variant, _ in members]
+    )
+
+
+def _checkpoint_chunks(trainer: pj.Trainer, every_env_steps: int | None) -> int:
+    if not every_env_steps:
+        return max(1, trainer.num_chunks // 10)
+    return max(1, every_env_steps // trainer.env_steps_per_chunk)
+
+
 def run(args) -> int:
-    """Trains every seed of `args.seeds` side by side and writes the run directory."""
+    """`piper-jax train`: trains every seed side by side and writes the run directory."""
+    if getattr(args, "resume", None):
+        return resume(args.resume, args)
+    if args.out is None:
+        raise UsageError("train needs --out DIR (or --resume DIR)")
     if len(set(args.seeds)) != len(args.seeds):
         raise UsageError(f"--seeds has duplicates: {args.seeds}")
+    variants = list(getattr(args, "variants", None) or [args.variant])
     cfg, hp_changes = build_config(args)
     prepare_out_dir(args.out, args.overwrite)
     trainer = pj.make_train(cfg)
     seeds = list(args.seeds)
-    hp = pj.stack_hparams([pj.default_hparams(cfg.task, cfg.variant, **hp_changes) for _ in seeds])
-    keys = jnp.stack([jax.random.PRNGKey(s) for s in seeds])
+    members = [(v, s) for v in variants for s in seeds]
+    hp = _hparams(cfg, hp_changes, members)
     device = jax.devices()[0]
     record = {
-        "config": _jsonable(dataclasses.asdict(cfg)),
+        "config": run_dir.config_to_json(cfg),
+        "hparam_changes": hp_changes,
         "hparams": {k: float(v[0]) for k, v in dataclasses.asdict(hp).items()},
         "seeds": seeds,
+        "members": members,
         "preset": args.preset,
+        "checkpoint_every": getattr(args, "checkpoint_every", None),
         "num_chunks": trainer.num_chunks,
         "env_steps_per_chunk": trainer.env_steps_per_chunk,
         "versions": _versions(),
         "device": getattr(device, "device_kind", device.platform),
         "backend": jax.default_backend(),
     }
-    with open(os.path.join(args.out, "config.json"), "w") as f:
-        json.dump(record, f, indent=1)
+    run_dir.write_config(args.out, record)
     if args.preset == "quick":
         print(
             f"quick preset: small networks {cfg.hidden}, batch {cfg.low_batch_size}, "
-            f"{cfg.num_envs} envs/seed, {cfg.updates_per_episode} updates/episode "
-            "(the paper: 3 x 512, batch 1024, 10 updates/episode; use --preset paper)"
+            f"{cfg.num_envs} envs/seed, {cfg.updates_per_episode} updates/episode, easy env "
+            f"{dict(cfg.env_overrides)} (the paper: 3 x 512, batch 1024; use --preset paper)"
         )
+    r = Run(args.out, trainer, members, hp, _checkpoint_chunks(trainer, record["checkpoint_every"]))
+    return loop(r, r.init_state(), start_chunk=0)
+
+
+def resume(out: str, args=None) -> int:
+    """`piper-jax resume --run DIR`: continues from the last checkpoint, same config."""
+    record = run_dir.read_config(out)
+    cfg = run_dir.config_from_json(record["config"])
+    if args is not None and _gave_run_options(args):
+        # `train --resume DIR` with other arguments: they must describe the same run
+        given = argparse.Namespace(**vars(args))
+        given.task = args.task or cfg.task
+        given.variant = args.variant or cfg.variant
+        given.preset = getattr(args, "preset_given", None) or record.get("preset", "quick")
+        new_cfg, new_hp = build_config(given)
+        fields = run_dir.config_differences(run_dir.config_to_json(new_cfg), record["config"])
+        if new_hp != record.get("hparam_changes", {}):
+            fields.append("hparams")
+        if args.seeds and sorted(args.seeds) != sorted(record["seeds"]):
+            fields.append("seeds")
+        if fields:
+            raise UsageError(f"cannot resume {out!r} with a different config: {', '.join(fields)}")
+    trainer = pj.make_train(cfg)
+    members = [tuple(m) for m in record["members"]]
+    r = Run(
+        out,
+        trainer,
+        members,
+        _hparams(cfg, record.get("hparam_changes", {}), members),
+        _checkpoint_chunks(trainer, record.get("checkpoint_every")),
+    )
+    ckpt = Checkpoints(out)
+    chunk = ckpt.latest()
+    if chunk is None:
+        ckpt.close()
+        raise UsageError(f"{out!r} has no checkpoint to resume from")
+    state = ckpt.restore(chunk, r.init_state())
+    ckpt.close()
+    if chunk >= trainer.num_chunks:
+        print(f"{out} is complete ({chunk}/{trainer.num_chunks} chunks): nothing to resume")
+        return 0
+    run_dir.truncate_metrics(out, chunk * trainer.env_steps_per_chunk)
+    print(f"resuming {out} from chunk {chunk}/{trainer.num_chunks}", flush=True)
+    return loop(r, state, start_chunk=chunk)
+
+
+def _gave_run_options(args) -> bool:
+    """True if `train --resume` was given any option that shapes the run."""
+    names = ("task", "variant", "num_envs", "total_steps", "eval_every", "eval_episodes", "set")
+    return any(getattr(args, n, None) for n in names) or bool(getattr(args, "seeds", None))
+
+
+def loop(r: Run, state: pj.TrainState, start_chunk: int) -> int:
+    """Runs the chunks from `start_chunk` on, logging and checkpointing; SIGINT saves, exits 0."""
+    trainer, cfg = r.trainer, r.trainer.config
     print(
-        f"train {cfg.task}/{cfg.variant}: seeds {seeds}, {trainer.num_chunks} chunks of "
-        f"{trainer.env_steps_per_chunk} env steps per seed, on {record['device']}",
+        f"train {cfg.task}: {len(r.members)} runs (variant, seed) {r.members}, "
+        f"{trainer.num_chunks} chunks of "
+        f"{trainer.env_steps_per_chunk} env steps per seed, on {jax.devices()[0]}",
         flush=True,
     )
-    init = jax.jit(jax.vmap(trainer.init))
-    chunk = jax.jit(jax.vmap(trainer.run_chunk))
     t0 = time.perf_counter()
-    state = init(keys, hp)
-    compiled = chunk.lower(state).compile()
+    compiled = jax.jit(jax.vmap(trainer.run_chunk)).lower(state).compile()
     print(f"compiled in {time.perf_counter() - t0:.1f}s", flush=True)
-    metrics_path = os.path.join(args.out, "metrics.jsonl")
+    ckpt = Checkpoints(r.out)
     start = time.perf_counter()
-    for i in range(trainer.num_chunks):
-        t_chunk = time.perf_counter()
-        state, metrics = compiled(state)
-        metrics = jax.device_get(metrics)
-        dt = time.perf_counter() - t_chunk
-        elapsed = time.perf_counter() - start
-        rows = _rows(metrics, seeds, cfg.variant, elapsed, trainer.env_steps_per_chunk / dt)
-        with open(metrics_path, "a") as f:
-            for row in rows:
-                f.write(json.dumps(row) + "\n")
-        eta = elapsed / (i + 1) * (trainer.num_chunks - i - 1)
-        succ = " ".join(f"{r['success']:.2f}" for r in rows)
-        print(
-            f"[{i + 1}/{trainer.num_chunks}] env steps {rows[0]['env_steps']}  success {succ}  "
-            f"{rows[0]['env_steps_per_s']:.0f} env steps/s/seed  ETA {eta:.0f}s",
-            flush=True,
-        )
-        if not all(np.isfinite(r["low_critic_loss"]) for r in rows):
-            bad = [r["seed"] for r in rows if not np.isfinite(r["low_critic_loss"])]
+    chunk = start_chunk
+    try:
+        while chunk < trainer.num_chunks:
+            t_chunk = time.perf_counter()
+            new_state, metrics = compiled(state)
+            metrics = jax.device_get(metrics)
+            dt = time.perf_counter() - t_chunk
+            elapsed = time.perf_counter() - start
+            rows = _rows(metrics, r.members, elapsed, trainer.env_steps_per_chunk / dt)
+            bad = _nonfinite_members(new_state, rows, r.members)
+            if bad:
+                print(
+                    f"piper-jax: non-finite losses or parameters for (variant, seed) {bad} at "
+                    f"env step {rows[0]['env_steps']}; stopping, the last good checkpoint is kept",
+                    file=sys.stderr,
+                )
+                return 1
+            state, chunk = new_state, chunk + 1
+            run_dir.append_metrics(r.out, rows)
+            if chunk % r.checkpoint_every == 0 or chunk == trainer.num_chunks:
+                ckpt.save(chunk, state)
+            done = chunk - start_chunk
+            eta = elapsed / done * (trainer.num_chunks - chunk)
+            succ = " ".join(f"{row['success']:.2f}" for row in rows)
             print(
-                f"piper-jax: non-finite loss for seed(s) {bad} at env step {rows[0]['env_steps']}"
+                f"[{chunk}/{trainer.num_chunks}] env steps {rows[0]['env_steps']}  success {succ}"
+                f"  {rows[0]['env_steps_per_s']:.0f} env steps/s/seed  ETA {eta:.0f}s",
+                flush=True,
             )
-            return 1
-    plots.success_plot([args.out], os.path.join(args.out, "success.png"))
-    print(f"wrote {metrics_path} and {os.path.join(args.out, 'success.png')}")
+    except KeyboardInterrupt:
+        if ckpt.latest() != chunk:
+            ckpt.save(chunk, state)
+        ckpt.close()
+        print(f"interrupted: saved chunk {chunk}; continue with: piper-jax resume --run {r.out}")
+        return 0
+    ckpt.close()
+    plot = os.path.join(r.out, "success.png")
+    plots.success_plot([r.out], plot, title=f"{cfg.task}")
+    print(f"wrote {os.path.join(r.out, run_dir.METRICS)} and {plot}")
     return 0
 
 
-def _rows(metrics: dict, seeds: list[int], variant: str, wall: float, sps: float) -> list[dict]:
-    """One JSON row per seed from a chunk's metrics (`[seeds, steps]` leaves)."""
+def _nonfinite_members(state: pj.TrainState, rows: list[dict], members: list) -> list[tuple]:
+    """(variant, seed) of the members whose losses or parameters hold NaN or infinity."""
+    bad = {
+        (row["variant"], row["seed"])
+        for row in rows
+        if not all(np.isfinite(v) for k, v in row.items() if k.endswith("_loss"))
+    }
+    params = (state.low.actor, state.low.critic, state.high.critic if state.high else None)
+
+    def all_finite(tree):
+        return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(tree)]))
+
+    finite = np.asarray(jax.vmap(all_finite)(params))
+    bad |= {tuple(m) for m, ok in zip(members, finite, strict=True) if not ok}
+    return sorted(bad)
+
+
+def _rows(metrics: dict, members: list, wall: float, sps: float) -> list[dict]:
+    """One JSON row per member from a chunk's metrics (`[members, steps]` leaves)."""
     rows = []
-    for j, seed in enumerate(seeds):
+    for j, (variant, seed) in enumerate(members):
         row = {
             "env_steps": int(metrics["env_steps"][j][-1]),
             "seed": seed,
@@ -188,11 +316,3 @@ def _rows(metrics: dict, seeds: list[int], variant: str, wall: float, sps: float
                 row[name.replace("/", "_")] = float(np.mean(value[j]))
         rows.append(row)
     return rows
-
-
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {k: _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_jsonable(v) for v in obj]
-    return obj

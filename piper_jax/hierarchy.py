@@ -82,8 +82,13 @@ def rollout(
     key: jax.Array,
     random_actions: jax.Array,
     deterministic: bool = False,
-) -> Episode:
-    """One episode from a fresh reset; uniform random actions where `random_actions` is true."""
+    record_physics: bool = False,
+) -> Episode | tuple[Episode, tuple[jax.Array, jax.Array]]:
+    """One episode from a fresh reset; uniform random actions where `random_actions` is true.
+
+    With `record_physics`, also returns the `qpos [T, nq]` and `mocap_pos [T, nmocap, 3]` after
+    each step (for rendering).
+    """
     hierarchical = high_spec is not None
     k, n = env.subgoal_period, env.num_subgoals
     centre, half = subgoal_scale(env)
@@ -109,17 +114,20 @@ def rollout(
             uniform = jax.random.uniform(k_rand, policy.shape, minval=-1.0, maxval=1.0)
             action = jnp.where(random_actions, uniform, policy)
             nxt = env.step(s, action)
-            return nxt, (s.obs["observation"], s.obs["achieved_goal"], action, nxt.reward)
+            out = (s.obs["observation"], s.obs["achieved_goal"], action, nxt.reward)
+            if record_physics:
+                out = (*out, nxt.data.qpos, nxt.data.mocap_pos)
+            return nxt, out
 
         s_end, low_out = jax.lax.scan(low_step, s, jax.random.split(k_low, k))
         return s_end, (*low_out, subgoal, sub_action)
 
-    final, (obs, ag, action, reward, subgoal, sub_action) = jax.lax.scan(
-        high_step, state, jax.random.split(k_run, n)
-    )
+    final, outs = jax.lax.scan(high_step, state, jax.random.split(k_run, n))
+    obs, ag, action, reward = outs[:4]
+    subgoal, sub_action = outs[-2:]
     T = n * k
     flat = lambda x: x.reshape(T, *x.shape[2:])  # [n, k, ...] -> [T, ...]
-    return Episode(
+    episode = Episode(
         obs=jnp.concatenate([flat(obs), final.obs["observation"][None]]),
         ag=jnp.concatenate([flat(ag), final.obs["achieved_goal"][None]]),
         low_goal=jnp.repeat(subgoal, k, axis=0),
@@ -129,3 +137,6 @@ def rollout(
         env_reward=flat(reward),
         success=final.success,
     )
+    if record_physics:
+        return episode, (flat(outs[4]), flat(outs[5]))
+    return episode

@@ -1,0 +1,57 @@
+"""`piper-jax eval --run DIR`: deterministic policies of the last checkpoint on fresh episodes."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import piper_jax as pj
+from experiments import run_dir
+from experiments.errors import UsageError
+
+
+def load_latest(out: str, **config_changes) -> tuple[pj.Trainer, pj.TrainState, dict, int]:
+    """(trainer, restored vmapped state, config record, chunk) of a run directory."""
+    record = run_dir.read_config(out)
+    cfg = run_dir.config_from_json(record["config"]).with_overrides(**config_changes)
+    trainer = pj.make_train(cfg)
+    members = [tuple(m) for m in record["members"]]
+    hp = pj.stack_hparams([pj.default_hparams(cfg.task, v) for v, _ in members])
+    keys = jnp.stack([jax.random.PRNGKey(s) for _, s in members])
+    like = jax.jit(jax.vmap(trainer.init))(keys, hp)
+    ckpt = run_dir.Checkpoints(out)
+    chunk = ckpt.latest()
+    if chunk is None:
+        ckpt.close()
+        raise UsageError(f"{out!r} has no checkpoint")
+    state = ckpt.restore(chunk, like)
+    ckpt.close()
+    return trainer, state, record, chunk
+
+
+def run(out: str, episodes: int, seed: int = 12345) -> int:
+    trainer, state, record, chunk = load_latest(out, eval_episodes=episodes)
+    members = [tuple(m) for m in record["members"]]
+    keys = jax.random.split(jax.random.PRNGKey(seed), len(members))
+    success = np.asarray(jax.jit(jax.vmap(trainer.evaluate))(state, keys))
+    result = {
+        "chunk": chunk,
+        "env_steps": chunk * trainer.env_steps_per_chunk,
+        "episodes": episodes,
+        "runs": [
+            {"variant": v, "seed": s, "success": float(success[j].mean())}
+            for j, (v, s) in enumerate(members)
+        ],
+    }
+    with open(os.path.join(out, "eval.json"), "w") as f:
+        json.dump(result, f, indent=1)
+    for r in result["runs"]:
+        print(
+            f"{r['variant']:16s} seed {r['seed']:<4d} success {r['success']:.3f} "
+            f"({episodes} episodes, env steps {result['env_steps']})"
+        )
+    return 0

@@ -1,0 +1,119 @@
+"""A run directory: `config.json`, `metrics.jsonl`, `checkpoints/` (orbax) and `success.png`.
+
+Checkpoints hold the whole vmapped `TrainState` (parameters, optimiser states, targets,
+normalisers, reward model, buffers, keys, counters) under the index of the last finished chunk.
+Orbax writes each into a temporary directory and renames it when complete, so a run killed at any
+moment leaves only whole checkpoints behind.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from typing import Any
+
+import jax
+import orbax.checkpoint as ocp
+
+import piper_jax as pj
+from experiments.errors import UsageError
+
+CONFIG = "config.json"
+METRICS = "metrics.jsonl"
+CHECKPOINTS = "checkpoints"
+
+
+def config_to_json(cfg: pj.TrainConfig) -> dict:
+    """A JSON-able dict of a TrainConfig (tuples become lists)."""
+    return json.loads(json.dumps(dataclasses.asdict(cfg)))
+
+
+def config_from_json(data: dict) -> pj.TrainConfig:
+    """The TrainConfig written by `config_to_json`."""
+
+    def tup(x):
+        return tuple(tup(v) for v in x) if isinstance(x, list) else x
+
+    fields = {f.name for f in dataclasses.fields(pj.TrainConfig)}
+    unknown = sorted(set(data) - fields)
+    if unknown:
+        raise UsageError(f"config.json has unknown fields {unknown}")
+    return pj.TrainConfig(**{k: tup(v) for k, v in data.items()})
+
+
+def write_config(run: str, record: dict) -> None:
+    tmp = os.path.join(run, CONFIG + ".tmp")
+    with open(tmp, "w") as f:
+        json.dump(record, f, indent=1)
+    os.replace(tmp, os.path.join(run, CONFIG))
+
+
+def read_config(run: str) -> dict:
+    path = os.path.join(run, CONFIG)
+    if not os.path.isfile(path):
+        raise UsageError(f"{run!r} is not a run directory (no {CONFIG})")
+    try:
+        with open(path) as f:
+            return json.load(f)
+    except (OSError, json.JSONDecodeError) as err:
+        raise UsageError(f"cannot read {path}: {err}") from None
+
+
+def config_differences(a: dict, b: dict) -> list[str]:
+    """Names of the fields whose values differ between two config dicts."""
+    return sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
+
+
+def append_metrics(run: str, rows: list[dict]) -> None:
+    with open(os.path.join(run, METRICS), "a") as f:
+        for row in rows:
+            f.write(json.dumps(row) + "\n")
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def truncate_metrics(run: str, max_env_steps: int) -> None:
+    """Drops rows written after the checkpoint a resumed run starts from."""
+    path = os.path.join(run, METRICS)
+    if not os.path.isfile(path):
+        return
+    with open(path) as f:
+        rows = [json.loads(line) for line in f if line.strip()]
+    kept = [r for r in rows if r["env_steps"] <= max_env_steps]
+    tmp = path + ".tmp"
+    with open(tmp, "w") as f:
+        for row in kept:
+            f.write(json.dumps(row) + "\n")
+    os.replace(tmp, path)
+
+
+class Checkpoints:
+    """Orbax checkpoints of the vmapped training state, indexed by finished chunks."""
+
+    def __init__(self, run: str, max_to_keep: int = 2):
+        self.path = os.path.abspath(os.path.join(run, CHECKPOINTS))
+        self.manager = ocp.CheckpointManager(
+            self.path, options=ocp.CheckpointManagerOptions(max_to_keep=max_to_keep)
+        )
+
+    def latest(self) -> int | None:
+        return self.manager.latest_step()
+
+    def save(self, chunk: int, state: Any) -> None:
+        self.manager.save(chunk, args=ocp.args.StandardSave(state), force=True)
+        self.manager.wait_until_finished()
+
+    def restore(self, chunk: int, like: Any) -> Any:
+        """The state saved at `chunk`, with the structure and shapes of `like`."""
+        abstract = jax.eval_shape(lambda: like)
+        try:
+            return self.manager.restore(chunk, args=ocp.args.StandardRestore(abstract))
+        except Exception as err:  # orbax raises many types for unreadable data
+            raise UsageError(
+                f"checkpoint {chunk} in {self.path} is unreadable or corrupt: "
+                f"{type(err).__name__}: {str(err).splitlines()[0][:200]}"
+            ) from None
+
+    def close(self) -> None:
+        self.manager.close()

@@ -1,0 +1,234 @@
+"""The piper-jax command line end to end at toy size: files, resume after SIGKILL, SIGINT, errors."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from experiments.cli import main
+
+TOY = [
+    "--task",
+    "maze",
+    "--variant",
+    "flat",
+    "--seeds",
+    "0",
+    "1",
+    "--total-steps",
+    "5400",
+    "--eval-every",
+    "900",
+    "--checkpoint-every",
+    "900",
+    "--eval-episodes",
+    "2",
+    "--set",
+    "hidden=[16]",
+    "--set",
+    "low_batch_size=16",
+    "--set",
+    "updates_per_episode=1",
+    "--set",
+    "env_overrides=[['horizon',30],['subgoal_period',15]]",
+    "--num-envs",
+    "2",
+]
+VOLATILE = ("wall_time_s", "env_steps_per_s")
+
+
+def cli(*args, **kw):
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    return subprocess.run(
+        [sys.executable, "-m", "experiments", *args],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=600,
+        **kw,
+    )
+
+
+def rows(run):
+    with open(os.path.join(run, "metrics.jsonl")) as f:
+        return [{k: v for k, v in json.loads(line).items() if k not in VOLATILE} for line in f]
+
+
+@pytest.fixture(scope="module")
+def full_run(tmp_path_factory):
+    out = str(tmp_path_factory.mktemp("runs") / "full")
+    res = cli("train", *TOY, "--out", out)
+    assert res.returncode == 0, res.stderr
+    return out, res
+
+
+def test_run_directory_files_and_fields(full_run):
+    out, res = full_run
+    assert {"config.json", "metrics.jsonl", "success.png", "checkpoints"} <= set(os.listdir(out))
+    cfg = json.load(open(os.path.join(out, "config.json")))
+    assert cfg["config"]["task"] == "maze" and cfg["seeds"] == [0, 1]
+    assert "jax" in cfg["versions"] and cfg["device"]
+    r = rows(out)
+    assert len(r) == 6 * 2  # 6 evaluations x 2 seeds
+    for row in r:
+        assert {"env_steps", "seed", "variant", "success", "low_critic_loss"} <= set(row)
+    assert sorted({row["env_steps"] for row in r}) == [900 * i for i in range(1, 7)]
+    assert "compiled in" in res.stdout and "ETA" in res.stdout
+    # seeds differ, and are deterministic (checked against the resumed run below)
+    s0 = [x["low_critic_loss"] for x in r if x["seed"] == 0]
+    s1 = [x["low_critic_loss"] for x in r if x["seed"] == 1]
+    assert s0 != s1
+
+
+def test_resume_after_sigkill_matches_uninterrupted(full_run, tmp_path):
+    out = str(tmp_path / "killed")
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "experiments", "train", *TOY, "--out", out],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        env=env,
+    )
+    ckpt = os.path.join(out, "checkpoints")
+    deadline = time.time() + 300
+    while time.time() < deadline and proc.poll() is None:
+        if os.path.isdir(ckpt) and any(d.isdigit() for d in os.listdir(ckpt)):
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    done = [int(d) for d in os.listdir(ckpt) if d.isdigit()]
+    assert max(done) < 6, "the run finished before it was killed: the test proved nothing"
+    res = cli("resume", "--run", out)
+    assert res.returncode == 0, res.stderr
+    assert rows(out) == rows(full_run[0])
+
+
+def test_sigint_saves_and_exits_zero(tmp_path):
+    out = str(tmp_path / "interrupted")
+    long = [a if a != "5400" else "900000" for a in TOY]
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "experiments", "train", *long, "--out", out],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env=env,
+    )
+    for line in proc.stdout:
+        if line.startswith("[1/"):
+            break
+    proc.send_signal(signal.SIGINT)
+    tail = proc.stdout.read()
+    assert proc.wait(timeout=120) == 0, tail
+    assert "interrupted: saved chunk" in tail
+    assert any(d.isdigit() for d in os.listdir(os.path.join(out, "checkpoints")))
+
+
+def test_resume_with_other_config_is_refused(full_run, capsys):
+    out = full_run[0]
+    before = open(os.path.join(out, "metrics.jsonl")).read()
+    assert main(["train", "--resume", out, "--task", "push"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "task" in err and "different config" in err
+    assert open(os.path.join(out, "metrics.jsonl")).read() == before
+
+
+def test_eval_and_plot(full_run, tmp_path):
+    out = full_run[0]
+    res = cli("eval", "--run", out, "--episodes", "3")
+    assert res.returncode == 0, res.stderr
+    ev = json.load(open(os.path.join(out, "eval.json")))
+    assert [r["seed"] for r in ev["runs"]] == [0, 1] and ev["episodes"] == 3
+    png = str(tmp_path / "p.png")
+    assert main(["plot", out, "--out", png]) == 0 and os.path.getsize(png) > 1000
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["train", "--task", "nope", "--out", "X"], "unknown task"),
+        (["train", "--variant", "nope", "--out", "X"], "unknown variant"),
+        (["train", "--num-envs", "0", "--out", "X"], "positive integer"),
+        (["train", "--total-steps", "1.5", "--out", "X"], "positive integer"),
+        (["train", "--seeds", "1", "1", "--out", "X"], "duplicates"),
+        (["train", "--set", "nope=1", "--out", "X"], "unknown key"),
+        (["train", "--set", "hidden", "--out", "X"], "key=value"),
+        (["sweep", "--tasks", "maze", "--variants", "nope", "--out", "X"], "unknown variant"),
+        (["eval", "--run", "does-not-exist"], "not a run directory"),
+    ],
+)
+def test_bad_input_is_one_line_exit_2(args, needle, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as exc:
+        raise SystemExit(main(args))
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert needle in err and "Traceback" not in err and err.count("\n") == 0
+    assert not os.path.exists(tmp_path / "X")
+
+
+def test_existing_out_is_not_overwritten(full_run, capsys):
+    out = full_run[0]
+    before = open(os.path.join(out, "metrics.jsonl")).read()
+    assert main(["train", *TOY, "--out", out]) == 2
+    assert "not empty" in capsys.readouterr().err
+    assert open(os.path.join(out, "metrics.jsonl")).read() == before
+
+
+def test_corrupt_checkpoint_is_reported(full_run, tmp_path, capsys):
+    import shutil
+
+    out = str(tmp_path / "corrupt")
+    shutil.copytree(full_run[0], out)
+    latest = max(int(d) for d in os.listdir(os.path.join(out, "checkpoints")) if d.isdigit())
+    for root, _, files in os.walk(os.path.join(out, "checkpoints", str(latest))):
+        for name in files:
+            with open(os.path.join(root, name), "wb") as f:
+                f.write(b"garbage")
+    assert main(["resume", "--run", out]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "corrupt" in err and err.count("\n") == 0
+
+
+def test_sweep_groups_variants_and_plot_merges(tmp_path):
+    from experiments.sweep import group_variants
+
+    assert group_variants(["hier", "piper", "flat", "piper_no_v"]) == [
+        ["hier"],
+        ["piper", "piper_no_v"],
+        ["flat"],
+    ]
+    out = str(tmp_path / "sweep")
+    toy = [a for a in TOY if a not in ("--task", "maze", "--variant", "flat")]
+    res = cli(
+        "sweep",
+        "--tasks",
+        "maze",
+        "--variants",
+        "flat",
+        "hier",
+        *toy,
+        "--total-steps",
+        "1800",
+        "--out",
+        out,
+    )
+    assert res.returncode == 0, res.stderr
+    assert sorted(os.listdir(os.path.join(out, "maze"))) == ["flat", "hier"]
+    assert {r["variant"] for r in rows(os.path.join(out, "maze", "hier"))} == {"hier"}
+    png = str(tmp_path / "sweep.png")
+    assert main(["plot", out, "--out", png]) == 0 and os.path.isfile(png)
+
+
+def test_render_writes_a_gif_or_says_why_not(full_run, tmp_path):
+    gif = str(tmp_path / "episode.gif")
+    res = cli("render", "--run", full_run[0], "--out", gif)
+    if res.returncode == 0:
+        assert os.path.getsize(gif) > 1000
+    else:
+        assert res.returncode == 2 and "OpenGL" in res.stderr, res.stderr

@@ -1,4 +1,4 @@
-"""The piper-jax command line end to end at toy size: files, resume after SIGKILL, SIGINT, errors."""
+"""The piper-jax command line end to end at toy size: files, resume, SIGINT, bad input."""
 
 import json
 import os
@@ -6,6 +6,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -69,7 +70,7 @@ def full_run(tmp_path_factory):
 def test_run_directory_files_and_fields(full_run):
     out, res = full_run
     assert {"config.json", "metrics.jsonl", "success.png", "checkpoints"} <= set(os.listdir(out))
-    cfg = json.load(open(os.path.join(out, "config.json")))
+    cfg = json.loads(Path(os.path.join(out, "config.json")).read_text())
     assert cfg["config"]["task"] == "maze" and cfg["seeds"] == [0, 1]
     assert "jax" in cfg["versions"] and cfg["device"]
     r = rows(out)
@@ -131,18 +132,18 @@ def test_sigint_saves_and_exits_zero(tmp_path):
 
 def test_resume_with_other_config_is_refused(full_run, capsys):
     out = full_run[0]
-    before = open(os.path.join(out, "metrics.jsonl")).read()
+    before = Path(os.path.join(out, "metrics.jsonl")).read_text()
     assert main(["train", "--resume", out, "--task", "push"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "task" in err and "different config" in err
-    assert open(os.path.join(out, "metrics.jsonl")).read() == before
+    assert Path(os.path.join(out, "metrics.jsonl")).read_text() == before
 
 
 def test_eval_and_plot(full_run, tmp_path):
     out = full_run[0]
     res = cli("eval", "--run", out, "--episodes", "3")
     assert res.returncode == 0, res.stderr
-    ev = json.load(open(os.path.join(out, "eval.json")))
+    ev = json.loads(Path(os.path.join(out, "eval.json")).read_text())
     assert [r["seed"] for r in ev["runs"]] == [0, 1] and ev["episodes"] == 3
     png = str(tmp_path / "p.png")
     assert main(["plot", out, "--out", png]) == 0 and os.path.getsize(png) > 1000
@@ -174,10 +175,10 @@ def test_bad_input_is_one_line_exit_2(args, needle, capsys, tmp_path, monkeypatc
 
 def test_existing_out_is_not_overwritten(full_run, capsys):
     out = full_run[0]
-    before = open(os.path.join(out, "metrics.jsonl")).read()
+    before = Path(os.path.join(out, "metrics.jsonl")).read_text()
     assert main(["train", *TOY, "--out", out]) == 2
     assert "not empty" in capsys.readouterr().err
-    assert open(os.path.join(out, "metrics.jsonl")).read() == before
+    assert Path(os.path.join(out, "metrics.jsonl")).read_text() == before
 
 
 def test_corrupt_checkpoint_is_reported(full_run, tmp_path, capsys):

@@ -146,6 +146,13 @@ def main(argv: list[str] | None = None) -> int:
     }
     print(json.dumps(meta))
     rows = []
+
+    def save() -> None:  # after every row, so a run cut short keeps what it measured
+        if args.out:
+            os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+            with open(args.out, "w") as f:
+                json.dump({"meta": meta, "rows": rows}, f, indent=1)
+
     for task in args.tasks:
         env = envs_mjx.make(task)
         peer = bench_mujoco_c(env, args.peer_steps)
@@ -160,6 +167,7 @@ def main(argv: list[str] | None = None) -> int:
                 r["peer_rollout"] = peer_rollout["env_steps_per_s"]
             r["ratio_vs_c"] = r["env_steps_per_s"] / peer["env_steps_per_s"]
             rows.append(r)
+            save()
             print(
                 f"{task:10s} batch {batch:6d}: {r['env_steps_per_s']:12.0f} env steps/s "
                 f"(x{r['ratio_vs_c']:.1f} vs C loop), compile {r['compile_s']}s, "
@@ -167,9 +175,6 @@ def main(argv: list[str] | None = None) -> int:
                 flush=True,
             )
     if args.out:
-        os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
-        with open(args.out, "w") as f:
-            json.dump({"meta": meta, "rows": rows}, f, indent=1)
         print(f"wrote {args.out}")
     return 0
 

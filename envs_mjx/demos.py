@@ -17,6 +17,7 @@ class Demo:
     achieved_goals: jax.Array  # [T + 1, goal_size]
     desired_goal: jax.Array  # [goal_size], the task goal (constant over the episode)
     actions: jax.Array  # [T, action_size]
+    rewards: jax.Array  # [T], the env's reward after each step (dense if the env is)
     success: jax.Array  # bool: the episode ended within eps of the goal
 
 
@@ -26,14 +27,15 @@ def rollout_demo(env: Env, state: State) -> tuple[State, Demo]:
     def body(s: State, _):
         action = env.demo_action(s)
         nxt = env.step(s, action)
-        return nxt, (nxt.obs["observation"], nxt.obs["achieved_goal"], action)
+        return nxt, (nxt.obs["observation"], nxt.obs["achieved_goal"], action, nxt.reward)
 
-    final, (obs, ag, actions) = jax.lax.scan(body, state, None, length=env.horizon)
+    final, (obs, ag, actions, rewards) = jax.lax.scan(body, state, None, length=env.horizon)
     demo = Demo(
         observations=jnp.concatenate([state.obs["observation"][None], obs]),
         achieved_goals=jnp.concatenate([state.obs["achieved_goal"][None], ag]),
         desired_goal=state.obs["desired_goal"],
         actions=actions,
+        rewards=rewards,
         success=final.success,
     )
     return final, demo

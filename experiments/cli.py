@@ -144,6 +144,12 @@ def _cmd_plot(args) -> int:
     return 0
 
 
+def _cmd_export(args) -> int:
+    from experiments import evaluate_run
+
+    return evaluate_run.export(args.run, args.out)
+
+
 def _cmd_render(args) -> int:
     from experiments import render
 
@@ -193,6 +199,11 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
         help="a TrainConfig or HParams field, e.g. --set actor_lr=3e-4",
     )
     p.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    p.add_argument(
+        "--tensorboard",
+        action="store_true",
+        help="also write TensorBoard event files under DIR/tensorboard/",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -235,6 +246,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--member", type=int, default=0, help="index of the (variant, seed) run")
     p.add_argument("--seed", type=_seed, default=0)
     p.set_defaults(fn=_cmd_render)
+
+    p = sub.add_parser("export", help="write the policies of a run's last checkpoint (msgpack)")
+    p.add_argument("--run", required=True)
+    p.add_argument("--out", required=True)
+    p.set_defaults(fn=_cmd_export)
 
     p = sub.add_parser("demo", help="roll out the scripted controller; write metrics and a plot")
     p.add_argument("--task", default="maze")

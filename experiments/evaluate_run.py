@@ -55,3 +55,22 @@ def run(out: str, episodes: int, seed: int = 12345) -> int:
             f"({episodes} episodes, env steps {result['env_steps']})"
         )
     return 0
+
+
+def export(out: str, path: str) -> int:
+    """Writes the actors and input normalisers of every run member (flax msgpack)."""
+    from flax import serialization
+
+    trainer, state, record, chunk = load_latest(out)
+    policies = {
+        "members": json.dumps(record["members"]),  # (variant, seed) per leading index
+        "env_steps": chunk * trainer.env_steps_per_chunk,
+        "low": {"actor": state.low.actor, "normalizer": state.low.normalizer},
+    }
+    if state.high is not None:
+        policies["high"] = {"actor": state.high.actor, "normalizer": state.high.normalizer}
+    data = serialization.msgpack_serialize(jax.device_get(serialization.to_state_dict(policies)))
+    with open(path, "wb") as f:
+        f.write(data)
+    print(f"wrote {path} ({len(data) / 1e6:.1f} MB; config in {out}/config.json)")
+    return 0

@@ -112,6 +112,7 @@ class Run:
     members: list[tuple[str, int]]  # (variant, seed) of each vmapped member
     hparams: pj.HParams
     checkpoint_every: int  # chunks between checkpoints
+    tensorboard: bool = False  # also write TensorBoard event files under out/tensorboard/
 
     @property
     def seeds(self) -> list[int]:
@@ -159,6 +160,7 @@ def run(args) -> int:
         "members": members,
         "preset": args.preset,
         "checkpoint_every": getattr(args, "checkpoint_every", None),
+        "tensorboard": bool(getattr(args, "tensorboard", False)),
         "num_chunks": trainer.num_chunks,
         "env_steps_per_chunk": trainer.env_steps_per_chunk,
         "versions": _versions(),
@@ -172,7 +174,14 @@ def run(args) -> int:
             f"{cfg.num_envs} envs/seed, {cfg.updates_per_episode} updates/episode, easy env "
             f"{dict(cfg.env_overrides)} (the paper: 3 x 512, batch 1024; use --preset paper)"
         )
-    r = Run(args.out, trainer, members, hp, _checkpoint_chunks(trainer, record["checkpoint_every"]))
+    r = Run(
+        args.out,
+        trainer,
+        members,
+        hp,
+        _checkpoint_chunks(trainer, record["checkpoint_every"]),
+        record["tensorboard"],
+    )
     return loop(r, r.init_state(), start_chunk=0)
 
 
@@ -202,6 +211,7 @@ def resume(out: str, args=None) -> int:
         members,
         _hparams(cfg, record.get("hparam_changes", {}), members),
         _checkpoint_chunks(trainer, record.get("checkpoint_every")),
+        record.get("tensorboard", False),
     )
     ckpt = Checkpoints(out)
     chunk = ckpt.latest()
@@ -216,6 +226,13 @@ def resume(out: str, args=None) -> int:
     run_dir.truncate_metrics(out, chunk * trainer.env_steps_per_chunk)
     print(f"resuming {out} from chunk {chunk}/{trainer.num_chunks}", flush=True)
     return loop(r, state, start_chunk=chunk)
+
+
+def _tensorboard_writers(r: Run) -> list:
+    from experiments.tensorboard import EventWriter
+
+    root = os.path.join(r.out, "tensorboard")
+    return [EventWriter(os.path.join(root, f"{v}-seed{s}")) for v, s in r.members]
 
 
 def _gave_run_options(args) -> bool:
@@ -237,6 +254,7 @@ def loop(r: Run, state: pj.TrainState, start_chunk: int) -> int:
     compiled = jax.jit(jax.vmap(trainer.run_chunk)).lower(state).compile()
     print(f"compiled in {time.perf_counter() - t0:.1f}s", flush=True)
     ckpt = Checkpoints(r.out)
+    writers = _tensorboard_writers(r) if r.tensorboard else None
     start = time.perf_counter()
     chunk = start_chunk
     try:
@@ -257,6 +275,10 @@ def loop(r: Run, state: pj.TrainState, start_chunk: int) -> int:
                 return 1
             state, chunk = new_state, chunk + 1
             run_dir.append_metrics(r.out, rows)
+            if writers:
+                for writer, row in zip(writers, rows, strict=True):
+                    scalars = {k: v for k, v in row.items() if isinstance(v, float)}
+                    writer.scalars(scalars, row["env_steps"])
             if chunk % r.checkpoint_every == 0 or chunk == trainer.num_chunks:
                 ckpt.save(chunk, state)
             done = chunk - start_chunk

@@ -21,7 +21,7 @@ from flax import struct
 
 # Variants implemented by the trainer; `piper_jax.VARIANTS` lists every known one.
 HIERARCHICAL = ("hier", "piper", "piper_no_v", "piper_no_hr", "piper_no_target")
-FLAT = ("flat", "rflat")
+FLAT = ("flat", "rflat", "sac_dense")
 PIPER_VARIANTS = ("piper", "piper_no_v", "piper_no_hr", "piper_no_target")
 PREFERENCE_VARIANTS = (*PIPER_VARIANTS, "rflat")
 IMPLEMENTED_VARIANTS = (
@@ -32,6 +32,7 @@ IMPLEMENTED_VARIANTS = (
     "hier",
     "flat",
     "rflat",
+    "sac_dense",
 )
 
 # Per-task numbers from the paper (Section 5.1) and the released code (facts file).
@@ -104,6 +105,11 @@ class TrainConfig:
     @property
     def learns_reward(self) -> bool:
         return self.variant in PREFERENCE_VARIANTS
+
+    @property
+    def dense_reward(self) -> bool:
+        """SAC-Dense: the env's hand-designed dense reward, read from the buffer."""
+        return self.variant == "sac_dense"
 
     def validate(self) -> None:
         """Raises ValueError naming the offending field; called before anything compiles."""
@@ -190,6 +196,7 @@ VARIANT_HPARAMS: dict[str, dict[str, float]] = {
     "piper_no_hr": {"pref_relabel_prob": 0.0},
     "piper_no_target": {"reward_polyak": 0.0},
     "rflat": {"value_reg_weight": 0.0},
+    "sac_dense": {"relabel_prob": 0.0},  # a dense reward needs no hindsight relabelling
 }
 
 

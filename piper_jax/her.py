@@ -15,9 +15,18 @@ RewardFn = Callable[[jax.Array, jax.Array], jax.Array]
 
 
 def sample_low(
-    key: jax.Array, buf: BufferState, batch: int, relabel_prob: jax.Array, reward_fn: RewardFn
+    key: jax.Array,
+    buf: BufferState,
+    batch: int,
+    relabel_prob: jax.Array,
+    reward_fn: RewardFn,
+    stored_reward: bool = False,
 ) -> Transition:
-    """Low-level transitions; with `relabel_prob` the goal is a later achieved goal."""
+    """Low-level transitions; with `relabel_prob` the goal is a later achieved goal.
+
+    Rewards are recomputed for the (relabelled) goal, or, with `stored_reward` (SAC-Dense, no
+    relabelling), read from the buffer.
+    """
     k_ep, k_t, k_future, k_relabel = jax.random.split(key, 4)
     d = buf.data
     horizon = d.action.shape[1]
@@ -30,7 +39,7 @@ def sample_low(
         obs=d.obs[ep, t],
         goal=goal,
         action=d.action[ep, t],
-        reward=reward_fn(d.ag[ep, t + 1], goal),
+        reward=d.reward[ep, t] if stored_reward else reward_fn(d.ag[ep, t + 1], goal),
         next_obs=d.obs[ep, t + 1],
     )
 

@@ -37,6 +37,7 @@ class LowEpisode:
     ag: jax.Array  # [T + 1, goal]
     goal: jax.Array  # [T, goal]
     action: jax.Array  # [T, action]
+    reward: jax.Array  # [T], the env's reward (read by SAC-Dense; sparse ones are recomputed)
 
 
 @struct.dataclass
@@ -51,7 +52,9 @@ class HighEpisode:
 
 
 def low_record(ep: Episode) -> LowEpisode:
-    return LowEpisode(obs=ep.obs, ag=ep.ag, goal=ep.low_goal, action=ep.action)
+    return LowEpisode(
+        obs=ep.obs, ag=ep.ag, goal=ep.low_goal, action=ep.action, reward=ep.env_reward
+    )
 
 
 def high_record(ep: Episode, k: int) -> HighEpisode:

@@ -84,6 +84,8 @@ def _level_specs(config: TrainConfig, env: envs_mjx.Env) -> tuple[sac.SACSpec, s
         if learned and not config.hierarchical
         else dict(q_min=-horizon_return, q_max=0.0)
     )
+    if config.dense_reward:  # distances in metres, a few per step at most
+        low_range = dict(q_min=-scale * horizon_return, q_max=0.0)
     low = sac.SACSpec(action_size=env.action_size, **low_range, **common)
     if not config.hierarchical:
         return low, None
@@ -98,7 +100,10 @@ def _level_specs(config: TrainConfig, env: envs_mjx.Env) -> tuple[sac.SACSpec, s
 def make_train(config: TrainConfig) -> Trainer:
     """Builds the pure training functions of `config` (validated before anything compiles)."""
     config.validate()
-    env = envs_mjx.make(config.task, **dict(config.env_overrides))
+    env_overrides = dict(config.env_overrides)
+    if config.dense_reward:
+        env_overrides["reward_type"] = "dense"
+    env = envs_mjx.make(config.task, **env_overrides)
     low_spec, high_spec = _level_specs(config, env)
     k, horizon, n_envs = env.subgoal_period, env.horizon, config.num_envs
     steps_per_train_step = n_envs * horizon
@@ -155,6 +160,7 @@ def make_train(config: TrainConfig) -> Trainer:
                 ag=demo.achieved_goals,
                 goal=jnp.broadcast_to(demo.desired_goal, (horizon, env.goal_size)),
                 action=demo.actions,
+                reward=demo.rewards,
             )
             demo_buffer = buffers.add(
                 buffers.init(record, 1), jax.tree.map(lambda x: x[None], record)
@@ -189,12 +195,22 @@ def make_train(config: TrainConfig) -> Trainer:
         hp = state.hparams
         k_agent, k_demo = jax.random.split(key)
         agent = her.sample_low(
-            k_agent, state.low_buffer, low_agent_batch, hp.relabel_prob, reward_fn
+            k_agent,
+            state.low_buffer,
+            low_agent_batch,
+            hp.relabel_prob,
+            reward_fn,
+            config.dense_reward,
         )
         if not use_demo:
             return agent, None
         demo = her.sample_low(
-            k_demo, state.demo_buffer, config.demo_batch_size, hp.relabel_prob, reward_fn
+            k_demo,
+            state.demo_buffer,
+            config.demo_batch_size,
+            hp.relabel_prob,
+            reward_fn,
+            config.dense_reward,
         )
         # The critic and the SAC actor loss see agent and demo samples together; the BC term
         # reads the demo part.

@@ -62,7 +62,7 @@ def rows(run):
 @pytest.fixture(scope="module")
 def full_run(tmp_path_factory):
     out = str(tmp_path_factory.mktemp("runs") / "full")
-    res = cli("train", *TOY, "--out", out)
+    res = cli("train", *TOY, "--out", out, "--tensorboard")
     assert res.returncode == 0, res.stderr
     return out, res
 
@@ -147,6 +147,13 @@ def test_eval_and_plot(full_run, tmp_path):
     assert [r["seed"] for r in ev["runs"]] == [0, 1] and ev["episodes"] == 3
     png = str(tmp_path / "p.png")
     assert main(["plot", out, "--out", png]) == 0 and os.path.getsize(png) > 1000
+    policy = str(tmp_path / "policy.msgpack")
+    assert main(["export", "--run", out, "--out", policy]) == 0
+    from flax import serialization
+
+    restored = serialization.msgpack_restore(Path(policy).read_bytes())
+    assert json.loads(restored["members"]) == [["flat", 0], ["flat", 1]]
+    assert "actor" in restored["low"] and "normalizer" in restored["low"]
 
 
 @pytest.mark.parametrize(
@@ -233,3 +240,33 @@ def test_render_writes_a_gif_or_says_why_not(full_run, tmp_path):
         assert os.path.getsize(gif) > 1000
     else:
         assert res.returncode == 2 and "OpenGL" in res.stderr, res.stderr
+
+
+def test_tensorboard_event_files(full_run):
+    from experiments.tensorboard import read_scalars
+
+    root = os.path.join(full_run[0], "tensorboard")
+    assert sorted(os.listdir(root)) == ["flat-seed0", "flat-seed1"]
+    (name,) = os.listdir(os.path.join(root, "flat-seed0"))
+    scalars = read_scalars(os.path.join(root, "flat-seed0", name))
+    success = [(step, v) for tag, v, step in scalars if tag == "success"]
+    expected = [(r["env_steps"], r["success"]) for r in rows(full_run[0]) if r["seed"] == 0]
+    assert [s for s, _ in success] == [s for s, _ in expected]
+    np_close = all(abs(a - b) < 1e-6 for (_, a), (_, b) in zip(success, expected, strict=True))
+    assert np_close
+
+
+def test_non_finite_training_stops_naming_the_run(tmp_path):
+    out = str(tmp_path / "nan")
+    res = cli("train", *TOY, "--out", out, "--set", "critic_lr=1e30", "--set", "actor_lr=1e30")
+    assert res.returncode == 1
+    assert "non-finite" in res.stderr and "seed" in res.stderr and "env step" in res.stderr
+
+
+def test_tasks_and_variants_list(capsys):
+    assert main(["tasks"]) == 0
+    out = capsys.readouterr().out
+    assert all(t in out for t in ("maze", "pick_place", "push", "hollow", "kitchen"))
+    assert main(["variants"]) == 0
+    out = capsys.readouterr().out
+    assert "piper_no_target" in out and "sac_dense" in out

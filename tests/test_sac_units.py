@@ -140,7 +140,9 @@ def test_her_low_rewards_and_goals():
     ag = jnp.asarray(rng.uniform(1.0, 1.5, (n_ep, T + 1, 3)), jnp.float32)
     goal = jnp.asarray(rng.uniform(1.0, 1.5, (n_ep, T, 3)), jnp.float32)
     obs = jnp.concatenate([ag, jnp.zeros((n_ep, T + 1, 1))], -1)
-    ep = LowEpisode(obs=obs, ag=ag, goal=goal, action=jnp.zeros((n_ep, T, 4)))
+    ep = LowEpisode(
+        obs=obs, ag=ag, goal=goal, action=jnp.zeros((n_ep, T, 4)), reward=jnp.zeros((n_ep, T))
+    )
     buf = buffers.add(buffers.init(jax.tree.map(lambda x: x[0], ep), 8), ep)
     tr = her.sample_low(jax.random.PRNGKey(0), buf, 512, jnp.float32(0.5), env.compute_reward)
     np.testing.assert_array_equal(tr.reward, env.compute_reward(tr.next_obs[:, :3], tr.goal))

@@ -139,3 +139,19 @@ def test_every_task_end_to_end(task, variant):
     state = jax.jit(trainer.init)(jax.random.PRNGKey(0), pj.default_hparams(task))
     state, metrics = jax.jit(trainer.run_chunk)(state)
     assert np.isfinite(np.asarray(metrics["low/critic_loss"])).all()
+
+
+def test_sac_dense_reads_the_dense_reward():
+    trainer = pj.make_train(tiny("push", "sac_dense"))
+    assert trainer.env.config.reward_type == "dense"
+    hp = pj.default_hparams("push", "sac_dense")
+    assert float(hp.relabel_prob) == 0.0
+    state = jax.jit(trainer.init)(jax.random.PRNGKey(0), hp)
+    state, metrics = jax.jit(trainer.run_chunk)(state)
+    stored = np.asarray(state.low_buffer.data.reward[: int(state.low_buffer.size)])
+    assert not set(np.unique(stored)) <= {-1.0, 0.0}  # dense, not sparse
+    assert stored.max() <= 0.0
+    demo_rewards = np.asarray(state.demo_buffer.data.reward[0])
+    assert demo_rewards[-1] > demo_rewards[0]  # the demo gets closer to its goal
+    assert np.isfinite(np.asarray(metrics["low/critic_loss"])).all()
+    assert 0.0 <= float(metrics["eval_success"]) <= 1.0  # success is still the sparse criterion

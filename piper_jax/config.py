@@ -20,7 +20,7 @@ import jax.numpy as jnp
 from flax import struct
 
 # Variants implemented by the trainer; `piper_jax.VARIANTS` lists every known one.
-HIERARCHICAL = ("hier", "piper", "piper_no_v", "piper_no_hr", "piper_no_target")
+HIERARCHICAL = ("hier", "piper", "piper_no_v", "piper_no_hr", "piper_no_target", "hac")
 FLAT = ("flat", "rflat", "sac_dense")
 PIPER_VARIANTS = ("piper", "piper_no_v", "piper_no_hr", "piper_no_target")
 PREFERENCE_VARIANTS = (*PIPER_VARIANTS, "rflat")
@@ -33,6 +33,7 @@ IMPLEMENTED_VARIANTS = (
     "flat",
     "rflat",
     "sac_dense",
+    "hac",
 )
 
 # Per-task numbers from the paper (Section 5.1) and the released code (facts file).
@@ -78,7 +79,7 @@ class TrainConfig:
     auto_entropy: bool = False
     # Critic targets are clipped to the return range the level's reward implies; a learned reward
     # is only defined up to a shift (Bradley-Terry), so its range can be widened by this factor.
-    learned_q_clip_scale: float = 10.0
+    learned_q_clip_scale: float = 1.0
     polyak_every: str = "step"  # "step" (release) or "grad" (Algorithm 1)
     norm_eps: float = 0.01
     norm_clip: float = 5.0
@@ -95,6 +96,8 @@ class TrainConfig:
     segment_length: int = 0  # steps per trajectory segment; 0 = whole episodes
     value_estimate: str = "q1"  # V_L(s, g) as Q1 (release) or "min" of the twin Qs, one a ~ pi_L
     reward_at: str = "current"  # r_hat(s_t, g*, g_t) (paper) or "next": (s_{t+k}, pi_H(s_{t+k}))
+    # HAC: the fraction of high-level steps that are subgoal tests
+    subgoal_test_fraction: float = 0.3
     # evaluation
     eval_episodes: int = 10  # per seed, deterministic policies, fresh episodes
 

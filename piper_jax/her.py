@@ -75,3 +75,45 @@ def sample_high(
         next_obs=d.obs[ep, i + 1],
     )
     return transition, ep, i
+
+
+def sample_high_hac(
+    key: jax.Array,
+    buf: BufferState,
+    batch: int,
+    relabel_prob: jax.Array,
+    reward_fn: RewardFn,
+    k: int,
+    centre: jax.Array,
+    half: jax.Array,
+) -> Transition:
+    """HAC's high-level transitions (Levy et al.): hindsight actions, hindsight goals and
+    subgoal-test penalties.
+
+    The action of a hindsight-action transition is the state the low level reached (normalised
+    like a subgoal), its reward -1 unless that state is within eps of the goal. A subgoal test
+    that missed its subgoal also yields a penalty transition (the proposed subgoal, reward -k,
+    no bootstrap); where one exists it is drawn half of the time.
+    """
+    k_ep, k_i, k_future, k_relabel, k_pen = jax.random.split(key, 5)
+    d = buf.data
+    n = d.subgoal_action.shape[1]
+    ep = buffers.sample_episode_indices(buf, k_ep, batch)
+    i = jax.random.randint(k_i, (batch,), 0, n)
+    future = jax.random.randint(k_future, (batch,), i + 1, n + 1)
+    relabel = jax.random.uniform(k_relabel, (batch,)) < relabel_prob
+    goal = jnp.where(relabel[:, None], d.ag[ep, future * k], d.desired_goal[ep])
+    reached = d.ag[ep, (i + 1) * k]
+    safe_half = jnp.where(half > 0, half, 1.0)
+    hindsight_action = jnp.where(half > 0, jnp.clip((reached - centre) / safe_half, -1, 1), 0.0)
+    proposed = d.subgoal_action[ep, i]
+    missed = reward_fn(reached, centre + half * proposed) < 0
+    penalty = d.tested[ep, i] & missed & (jax.random.uniform(k_pen, (batch,)) < 0.5)
+    return Transition(
+        obs=d.obs[ep, i],
+        goal=goal,
+        action=jnp.where(penalty[:, None], proposed, hindsight_action),
+        reward=jnp.where(penalty, -float(k), reward_fn(reached, goal)),
+        next_obs=d.obs[ep, i + 1],
+        discount=jnp.where(penalty, 0.0, 1.0),
+    )

@@ -26,6 +26,7 @@ class Episode:
     desired_goal: jax.Array  # [goal]
     subgoal_action: jax.Array  # [n, goal], the high level's normalised actions in [-1, 1]
     env_reward: jax.Array  # [T], the environment's reward
+    tested: jax.Array  # [n] bool, HAC's subgoal tests (the low level acted greedily)
     success: jax.Array  # bool, at the end of the episode
 
 
@@ -49,6 +50,7 @@ class HighEpisode:
     desired_goal: jax.Array  # [goal]
     subgoal_action: jax.Array  # [n, goal]
     env_reward: jax.Array  # [n], environment reward summed over the k steps
+    tested: jax.Array  # [n] bool, subgoal-testing steps (HAC)
 
 
 def low_record(ep: Episode) -> LowEpisode:
@@ -66,6 +68,7 @@ def high_record(ep: Episode, k: int) -> HighEpisode:
         desired_goal=ep.desired_goal,
         subgoal_action=ep.subgoal_action,
         env_reward=reward,
+        tested=ep.tested,
     )
 
 
@@ -86,9 +89,12 @@ def rollout(
     random_actions: jax.Array,
     deterministic: bool = False,
     record_physics: bool = False,
+    test_prob: float = 0.0,
 ) -> Episode | tuple[Episode, tuple[jax.Array, jax.Array]]:
     """One episode from a fresh reset; uniform random actions where `random_actions` is true.
 
+    With `test_prob > 0` (HAC), each high-level step is a subgoal test with that probability: the
+    low level then acts greedily (tanh of its mean), so a missed subgoal is the subgoal's fault.
     With `record_physics`, also returns the `qpos [T, nq]` and `mocap_pos [T, nmocap, 3]` after
     each step (for rendering).
     """
@@ -99,7 +105,8 @@ def rollout(
     state = env.reset(k_reset)
 
     def high_step(s, key):
-        k_pi, k_rand, k_low = jax.random.split(key, 3)
+        k_pi, k_rand, k_low, k_test = jax.random.split(key, 4)
+        tested = jax.random.uniform(k_test) < test_prob
         if hierarchical:
             policy = sac.act(
                 high_spec, high, s.obs["observation"], s.obs["desired_goal"], k_pi, deterministic
@@ -113,7 +120,9 @@ def rollout(
 
         def low_step(s, key):
             k_pi, k_rand = jax.random.split(key)
-            policy = sac.act(low_spec, low, s.obs["observation"], subgoal, k_pi, deterministic)
+            policy = sac.act(
+                low_spec, low, s.obs["observation"], subgoal, k_pi, deterministic or tested
+            )
             uniform = jax.random.uniform(k_rand, policy.shape, minval=-1.0, maxval=1.0)
             action = jnp.where(random_actions, uniform, policy)
             nxt = env.step(s, action)
@@ -123,11 +132,11 @@ def rollout(
             return nxt, out
 
         s_end, low_out = jax.lax.scan(low_step, s, jax.random.split(k_low, k))
-        return s_end, (*low_out, subgoal, sub_action)
+        return s_end, (*low_out, tested, subgoal, sub_action)
 
     final, outs = jax.lax.scan(high_step, state, jax.random.split(k_run, n))
     obs, ag, action, reward = outs[:4]
-    subgoal, sub_action = outs[-2:]
+    tested, subgoal, sub_action = outs[-3:]
     T = n * k
     flat = lambda x: x.reshape(T, *x.shape[2:])  # [n, k, ...] -> [T, ...]
     episode = Episode(
@@ -138,6 +147,7 @@ def rollout(
         desired_goal=state.obs["desired_goal"],
         subgoal_action=sub_action,
         env_reward=flat(reward),
+        tested=tested,
         success=final.success,
     )
     if record_physics:

@@ -29,6 +29,7 @@ class Transition:
     action: jax.Array  # [B, action] in [-1, 1]
     reward: jax.Array  # [B]
     next_obs: jax.Array  # [B, obs]
+    discount: jax.Array | None = None  # [B] multiplies gamma; None = 1 (HAC's penalties use 0)
 
 
 @struct.dataclass
@@ -120,14 +121,17 @@ def act(
     obs: jax.Array,
     goal: jax.Array,
     key: jax.Array,
-    deterministic: bool = False,
+    deterministic: bool | jax.Array = False,
 ) -> jax.Array:
-    """An action in [-1, 1] for (obs, goal); the tanh of the mean when deterministic."""
+    """An action in [-1, 1] for (obs, goal); the tanh of the mean when deterministic (a Python
+    bool, or a traced one chosen per call)."""
     x = preprocess(spec, state.normalizer, obs, goal)
     mean, log_std = spec.actor_net.apply(state.actor, x)
-    if deterministic:
-        return jnp.tanh(mean)
-    return sample_tanh_gaussian(key, mean, log_std)[0]
+    if isinstance(deterministic, bool):
+        if deterministic:
+            return jnp.tanh(mean)
+        return sample_tanh_gaussian(key, mean, log_std)[0]
+    return jnp.where(deterministic, jnp.tanh(mean), sample_tanh_gaussian(key, mean, log_std)[0])
 
 
 def critic_loss(
@@ -144,7 +148,8 @@ def critic_loss(
     mean, log_std = spec.actor_net.apply(state.actor, x_next)
     next_action, next_logp = sample_tanh_gaussian(key, mean, log_std)
     q_next = spec.critic_net.apply(state.target_critic, x_next, next_action).min(axis=-1)
-    target = batch.reward + spec.gamma * (q_next - alpha * next_logp)
+    gamma = spec.gamma if batch.discount is None else spec.gamma * batch.discount
+    target = batch.reward + gamma * (q_next - alpha * next_logp)
     target = jax.lax.stop_gradient(jnp.clip(target, spec.q_min, spec.q_max))
     q = spec.critic_net.apply(critic_params, x, batch.action)
     loss = jnp.mean(jnp.sum((q - target[:, None]) ** 2, axis=-1))

@@ -55,6 +55,7 @@ class Trainer:
     init: Callable[[jax.Array, HParams], TrainState]
     run_chunk: Callable[[TrainState], tuple[TrainState, dict]]
     train_step: Callable[[TrainState], tuple[TrainState, dict]]
+    high_batch: Callable[[TrainState, jax.Array], sac.Transition] | None
     train: Callable[[jax.Array, HParams], tuple[TrainState, dict]]
     evaluate: Callable[[TrainState, jax.Array], jax.Array]
     num_chunks: int
@@ -114,6 +115,7 @@ def make_train(config: TrainConfig) -> Trainer:
     grad_steps = config.updates_per_episode * n_envs
     low_agent_batch = config.low_batch_size - (config.demo_batch_size if use_demo else 0)
     reward_fn = env.compute_reward
+    centre, half = hierarchy.subgoal_scale(env)
     learner = (
         make_reward_learner(config, env, low_spec, high_spec) if config.learns_reward else None
     )
@@ -121,8 +123,17 @@ def make_train(config: TrainConfig) -> Trainer:
 
     def _rollout(state: TrainState, key: jax.Array, random_actions, deterministic: bool, count):
         keys = jax.random.split(key, count)
+        test_prob = config.subgoal_test_fraction if config.variant == "hac" else 0.0
         fn = lambda kk: hierarchy.rollout(
-            env, low_spec, high_spec, state.low, state.high, kk, random_actions, deterministic
+            env,
+            low_spec,
+            high_spec,
+            state.low,
+            state.high,
+            kk,
+            random_actions,
+            deterministic,
+            test_prob=0.0 if deterministic else test_prob,
         )
         return jax.vmap(fn)(keys)
 
@@ -230,14 +241,7 @@ def make_train(config: TrainConfig) -> Trainer:
         metrics = {f"low/{m}": v for m, v in metrics.items()}
         state = state.replace(low=low)
         if high_spec is not None:
-            hbatch, _, _ = her.sample_high(
-                k_high_batch,
-                state.high_buffer,
-                config.high_batch_size,
-                hp.relabel_prob,
-                reward_fn,
-                k,
-            )
+            hbatch = high_batch(state, k_high_batch)
             high, hmetrics = sac.update(
                 high_spec, state.high, hbatch, k_high, hp, hp.high_action_l2
             )
@@ -246,6 +250,28 @@ def make_train(config: TrainConfig) -> Trainer:
         if config.polyak_every == "grad":
             state = _polyak(state)
         return state, metrics
+
+    def high_batch(state: TrainState, key: jax.Array) -> sac.Transition:
+        """The high level's SAC batch: HER-relabelled, rewarded per the variant."""
+        hp = state.hparams
+        k_sample, k_rel = jax.random.split(key)
+        if config.variant == "hac":
+            return her.sample_high_hac(
+                k_sample,
+                state.high_buffer,
+                config.high_batch_size,
+                hp.relabel_prob,
+                reward_fn,
+                k,
+                centre,
+                half,
+            )
+        batch, _, _ = her.sample_high(
+            k_sample, state.high_buffer, config.high_batch_size, hp.relabel_prob, reward_fn, k
+        )
+        if learner is not None:  # PIPER: the target reward network replaces the env reward
+            batch = batch.replace(reward=learner.relabel(state.reward, state.high, batch, k_rel))
+        return batch
 
     def reward_step(state: TrainState, key: jax.Array) -> tuple[TrainState, dict]:
         level = state.high if high_spec is not None else state.low
@@ -316,6 +342,7 @@ def make_train(config: TrainConfig) -> Trainer:
         init=init,
         run_chunk=run_chunk,
         train_step=lambda state: train_step(state, None),
+        high_batch=high_batch if high_spec is not None else None,
         train=train,
         evaluate=evaluate,
         num_chunks=num_chunks,

@@ -151,39 +151,23 @@ def piper_maze():
 
 
 def test_high_level_rewards_come_from_the_target_network(piper_maze):
-    from piper_jax import her
-    from piper_jax.reward_learning import make_reward_learner
-
+    """The trainer's own high-level SAC batch reads the TARGET reward network."""
     trainer = piper_maze
     state = jax.jit(trainer.init)(jax.random.PRNGKey(0), pj.default_hparams("maze"))
     state, _ = jax.jit(trainer.run_chunk)(state)
-    env, cfg = trainer.env, trainer.config
-    from piper_jax.train import _level_specs
-
-    low_spec, high_spec = _level_specs(cfg, env)
-    learner = make_reward_learner(cfg, env, low_spec, high_spec)
-    batch, _, _ = her.sample_high(
-        jax.random.PRNGKey(1),
-        state.high_buffer,
-        16,
-        jnp.float32(0.8),
-        env.compute_reward,
-        env.subgoal_period,
-    )
-    r = learner.relabel(state.reward, state.high, batch, jax.random.PRNGKey(2))
-    # perturb the ONLINE parameters: the relabelled rewards must not change
+    batch_fn = jax.jit(trainer.high_batch)
+    key = jax.random.PRNGKey(1)
+    r = batch_fn(state, key).reward
+    # perturb the ONLINE parameters: the rewards must not change
     online = jax.tree.map(lambda x: x + 0.5, state.reward.params)
-    r_online = learner.relabel(
-        state.reward.replace(params=online), state.high, batch, jax.random.PRNGKey(2)
-    )
+    r_online = batch_fn(state.replace(reward=state.reward.replace(params=online)), key).reward
     np.testing.assert_array_equal(r, r_online)
     # perturb the TARGET parameters: they must
     target = jax.tree.map(lambda x: x + 0.5, state.reward.target_params)
-    r_target = learner.relabel(
-        state.reward.replace(target_params=target), state.high, batch, jax.random.PRNGKey(2)
-    )
-    assert not np.allclose(r, r_target)
-    assert float(jnp.abs(r).max()) < 1.0  # tanh output
+    r_target = batch_fn(state.replace(reward=state.reward.replace(target_params=target)), key)
+    assert not np.allclose(r, r_target.reward)
+    assert float(jnp.abs(r).max()) < 1.0  # tanh output, not the summed env reward in [-k, 0]
+    assert not set(np.unique(np.asarray(r))) <= set(range(-15, 1))
 
 
 def test_vmapped_variants_match_one_by_one(piper_maze):

@@ -155,3 +155,53 @@ def test_sac_dense_reads_the_dense_reward():
     assert demo_rewards[-1] > demo_rewards[0]  # the demo gets closer to its goal
     assert np.isfinite(np.asarray(metrics["low/critic_loss"])).all()
     assert 0.0 <= float(metrics["eval_success"]) <= 1.0  # success is still the sparse criterion
+
+
+def test_hier_high_batch_is_the_summed_env_reward(hier_maze):
+    trainer, hp = hier_maze
+    state = jax.jit(trainer.init)(jax.random.PRNGKey(0), hp)
+    state, _ = jax.jit(trainer.run_chunk)(state)
+    r = np.asarray(jax.jit(trainer.high_batch)(state, jax.random.PRNGKey(1)).reward)
+    assert set(np.unique(r)) <= set(range(-trainer.env.subgoal_period, 1))
+
+
+def test_hac_penalties_and_hindsight_actions():
+    """Constructed high-level episodes: a tested, missed subgoal gives penalty transitions."""
+    from piper_jax import buffers, her
+    from piper_jax.hierarchy import HighEpisode
+
+    env = pj.make_train(tiny("maze", "hac", env_overrides=MAZE_EASY)).env
+    k, n = 3, 4
+    centre = jnp.array([1.3, 0.75, 0.425])
+    half = jnp.array([0.25, 0.275, 0.0])
+    ag = jnp.broadcast_to(centre, (n * k + 1, 3))[None]  # the agent never moves
+    proposed = jnp.full((1, n, 3), 0.9).at[..., 2].set(0.0)  # far from where it stays
+    ep = HighEpisode(
+        obs=jnp.zeros((1, n + 1, 2)),
+        ag=ag,
+        desired_goal=centre[None] + 1.0,
+        subgoal_action=proposed,
+        env_reward=jnp.zeros((1, n)),
+        tested=jnp.array([[True, False, True, False]]),
+    )
+    buf = buffers.add(buffers.init(jax.tree.map(lambda x: x[0], ep), 2), ep)
+    tr = her.sample_high_hac(
+        jax.random.PRNGKey(0), buf, 512, jnp.float32(0.0), env.compute_reward, k, centre, half
+    )
+    penalty = np.asarray(tr.discount) == 0.0
+    assert 0.1 < penalty.mean() < 0.4  # half of the tested half
+    np.testing.assert_array_equal(np.asarray(tr.reward)[penalty], -k)
+    pen_actions = np.asarray(tr.action)[penalty]
+    np.testing.assert_allclose(pen_actions, np.broadcast_to([0.9, 0.9, 0.0], pen_actions.shape))
+    # hindsight actions: the reached state (the centre) normalised, i.e. zero
+    np.testing.assert_allclose(np.asarray(tr.action)[~penalty], 0.0, atol=1e-6)
+    np.testing.assert_array_equal(np.asarray(tr.reward)[~penalty], -1.0)  # goal is far
+
+
+def test_hac_end_to_end():
+    trainer = pj.make_train(tiny("maze", "hac", env_overrides=MAZE_EASY))
+    state = jax.jit(trainer.init)(jax.random.PRNGKey(0), pj.default_hparams("maze", "hac"))
+    state, metrics = jax.jit(trainer.run_chunk)(state)
+    tested = np.asarray(state.high_buffer.data.tested[: int(state.high_buffer.size)])
+    assert 0.0 < tested.mean() < 0.8  # about subgoal_test_fraction = 0.3 of 16 steps
+    assert np.isfinite(np.asarray(metrics["high/critic_loss"])).all()

@@ -57,13 +57,19 @@ def matmul_rate(dtype, n: int = 8192) -> float:
     return 2 * n**3 / best
 
 
-def bench_updates(seeds: int, precision: str, updates: int = 50, batch: int = 1024) -> dict:
+def bench_updates(
+    seeds: int,
+    precision: str,
+    updates: int = 50,
+    batch: int = 1024,
+    hidden: tuple[int, ...] = (512, 512, 512),
+) -> dict:
     """Seed-updates/s of one SAC level (maze low level sizes) vmapped over `seeds`."""
     spec = sac.SACSpec(
         obs_size=113,
         goal_size=3,
         action_size=4,
-        hidden=(512, 512, 512),
+        hidden=hidden,
         activation="relu",
         gamma=0.99,
         q_min=-100.0,
@@ -108,11 +114,15 @@ def bench_updates(seeds: int, precision: str, updates: int = 50, batch: int = 10
     }
 
 
-def bench_training(seeds: int, precision: str, chunk_steps: int = 4) -> dict:
-    """Env steps/s of the paper's maze HIER training step, vmapped over `seeds`."""
-    cfg = pj.task_config("maze", "hier", steps_per_chunk=chunk_steps, total_env_steps=10**6)
+def bench_training(
+    seeds: int, precision: str, chunk_steps: int = 4, variant: str = "piper", **changes
+) -> dict:
+    """Env steps/s of the paper's maze training step (PIPER by default), vmapped over `seeds`."""
+    cfg = pj.task_config(
+        "maze", variant, steps_per_chunk=chunk_steps, total_env_steps=10**6, **changes
+    )
     trainer = pj.make_train(cfg)
-    hp = pj.stack_hparams([pj.default_hparams("maze")] * seeds)
+    hp = pj.stack_hparams([pj.default_hparams("maze", variant)] * seeds)
     keys = jax.random.split(jax.random.PRNGKey(0), seeds)
     with jax.default_matmul_precision(precision):
         state = jax.jit(jax.vmap(trainer.init))(keys, hp)
@@ -127,7 +137,8 @@ def bench_training(seeds: int, precision: str, chunk_steps: int = 4) -> dict:
     return {
         "bench": "train_step",
         "task": "maze",
-        "variant": "hier",
+        "variant": variant,
+        "num_envs": cfg.num_envs,
         "seeds": seeds,
         "precision": precision,
         "compile_s": round(compile_s, 2),
@@ -143,8 +154,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 8, 64])
     parser.add_argument("--train-seeds", type=int, nargs="+", default=[1, 8, 64])
     parser.add_argument("--precisions", nargs="+", default=["highest", "default"])
+    parser.add_argument("--variants", nargs="+", default=["piper", "hier"])
+    parser.add_argument("--num-envs", type=int, default=1, help="envs per seed in training")
+    parser.add_argument("--hidden", type=int, nargs="+", default=[512, 512, 512])
+    parser.add_argument("--batch", type=int, default=1024)
+    parser.add_argument("--updates", type=int, default=50)
     parser.add_argument("--out", default=None)
     args = parser.parse_args(argv)
+    hidden = tuple(args.hidden)
     dev = jax.devices()[0]
     meta = {
         "date": datetime.date.today().isoformat(),
@@ -161,19 +178,38 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     for precision in args.precisions:
         for seeds in args.seeds:
-            r = bench_updates(seeds, precision)
+            r = bench_updates(seeds, precision, args.updates, args.batch, hidden)
             rows.append(r)
             print(json.dumps(r), flush=True)
-    for precision in args.precisions:
-        for seeds in args.train_seeds:
-            r = bench_training(seeds, precision)
-            rows.append(r)
-            print(json.dumps(r), flush=True)
-    if args.out:
-        os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
-        with open(args.out, "w") as f:
-            json.dump({"meta": meta, "rows": rows}, f, indent=1)
+            _save(args.out, meta, rows)
+    small = (
+        {}
+        if hidden == (512, 512, 512)
+        else {
+            "hidden": hidden,
+            "reward_hidden": hidden,
+            "low_batch_size": args.batch,
+            "demo_batch_size": min(128, args.batch // 2),
+        }
+    )
+    for variant in args.variants:
+        for precision in args.precisions:
+            for seeds in args.train_seeds:
+                r = bench_training(
+                    seeds, precision, variant=variant, num_envs=args.num_envs, **small
+                )
+                rows.append(r)
+                print(json.dumps(r), flush=True)
+                _save(args.out, meta, rows)
     return 0
+
+
+def _save(out: str | None, meta: dict, rows: list) -> None:
+    """Writes the raw numbers after every row, so a run cut short keeps what it measured."""
+    if out:
+        os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
+        with open(out, "w") as f:
+            json.dump({"meta": meta, "rows": rows}, f, indent=1)
 
 
 if __name__ == "__main__":

@@ -69,7 +69,10 @@ def run(out_dir: str, path: str, member: int = 0, seed: int = 0, size: int = 320
 
 def _write(frames: list[np.ndarray], path: str, fps: int) -> None:
     if path.lower().endswith(".gif"):
-        from PIL import Image
+        try:
+            from PIL import Image
+        except ImportError:
+            raise UsageError("writing .gif needs Pillow (pip install 'piper-jax[plot]')") from None
 
         images = [Image.fromarray(f) for f in frames]
         images[0].save(path, save_all=True, append_images=images[1:], duration=1000 // fps, loop=0)

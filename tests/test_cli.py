@@ -270,3 +270,28 @@ def test_tasks_and_variants_list(capsys):
     assert main(["variants"]) == 0
     out = capsys.readouterr().out
     assert "piper_no_target" in out and "sac_dense" in out
+
+
+def test_bench_envs_writes_its_table(tmp_path):
+    out = str(tmp_path / "bench.json")
+    res = cli(
+        "bench",
+        "envs",
+        "--tasks",
+        "maze",
+        "--batches",
+        "2",
+        "--steps",
+        "5",
+        "--peer-steps",
+        "20",
+        "--threads",
+        "1",
+        "--out",
+        out,
+    )
+    assert res.returncode == 0, res.stderr
+    data = json.loads(Path(out).read_text())
+    (row,) = data["rows"]
+    assert row["task"] == "maze" and row["batch"] == 2 and row["env_steps_per_s"] > 0
+    assert row["peer_c"] > 0 and row["finite"] and data["meta"]["backend"] == "cpu"

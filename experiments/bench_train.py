@@ -99,8 +99,8 @@ def bench_updates(
 
     keys = jax.random.split(jax.random.PRNGKey(0), seeds)
     with jax.default_matmul_precision(precision):
-        compile_s, best, compiled = _timed(jax.vmap(run), keys)
-    flops = _flops(compiled)
+        compile_s, best, _ = _timed(jax.vmap(run), keys)
+        flops = _single_update_flops(spec, hp, batch)
     rate = seeds * updates / best
     return {
         "bench": "sac_update",
@@ -109,9 +109,25 @@ def bench_updates(
         "batch": batch,
         "compile_s": round(compile_s, 2),
         "seed_updates_per_s": rate,
-        "flops_per_update": flops / (seeds * updates) if flops else None,
-        "achieved_flops": flops / best if flops else None,
+        "flops_per_update": flops,
+        "achieved_flops": flops * rate if flops else None,
     }
+
+
+def _single_update_flops(spec: sac.SACSpec, hp, batch: int) -> float | None:
+    """XLA's FLOP count of one un-scanned, un-vmapped `sac.update` (loops are not counted
+    reliably by the cost analysis, so the update is compiled on its own)."""
+    state = jax.eval_shape(lambda: sac.init(spec, jax.random.PRNGKey(0), hp.entropy_coef))
+    tr = sac.Transition(
+        obs=jax.ShapeDtypeStruct((batch, spec.obs_size), jnp.float32),
+        goal=jax.ShapeDtypeStruct((batch, spec.goal_size), jnp.float32),
+        action=jax.ShapeDtypeStruct((batch, spec.action_size), jnp.float32),
+        reward=jax.ShapeDtypeStruct((batch,), jnp.float32),
+        next_obs=jax.ShapeDtypeStruct((batch, spec.obs_size), jnp.float32),
+    )
+    fn = lambda s, t, k: sac.update(spec, s, t, k, hp, jnp.float32(0.0))
+    key = jax.ShapeDtypeStruct((2,), jnp.uint32)
+    return _flops(jax.jit(fn).lower(state, tr, key).compile())
 
 
 def bench_training(

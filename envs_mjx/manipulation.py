@@ -184,6 +184,28 @@ class ManipulationEnv(Env):
         return -reach - goal_distance(state.obs["achieved_goal"], state.obs["desired_goal"])
 
 
+BLOCK_HALF = 0.025  # the 5 cm cube of pick_place and push
+BLOCK_MASS = 0.1
+BLOCK_REST_Z = gripper.TABLE_Z + BLOCK_HALF
+
+
+def cube_xml(x: float, y: float) -> str:
+    """The free cube of pick_place and push, resting on the table at (x, y)."""
+    h = BLOCK_HALF
+    return (
+        f'<body name="object" pos="{x} {y} {BLOCK_REST_Z}"><freejoint name="object"/>'
+        f'<geom name="object" type="box" size="{h} {h} {h}" mass="{BLOCK_MASS}" '
+        'rgba="0.2 0.4 0.9 1"/></body>'
+    )
+
+
+def cube_contact_pairs() -> list[tuple[str, str, float]]:
+    """Cube-table and finger-cube pairs (with their friction)."""
+    return [("object", "table", gripper.TABLE_FRICTION)] + [
+        (f, "object", 1.0) for f in gripper.FINGER_GEOMS
+    ]
+
+
 def table_box(margin: float, z_low: float, z_high: float) -> tuple[np.ndarray, np.ndarray]:
     """The box of positions `margin` inside the work area's xy, between z_low and z_high."""
     low = np.array([gripper.WORK_LOW[0] + margin, gripper.WORK_LOW[1] + margin, z_low])

@@ -16,16 +16,16 @@ from mujoco import mjx
 from envs_mjx import gripper
 from envs_mjx.base import State
 from envs_mjx.manipulation import (
+    BLOCK_HALF,
+    BLOCK_REST_Z,
     ManipulationConfig,
     ManipulationEnv,
+    cube_contact_pairs,
+    cube_xml,
     grasp_and_carry,
     sample_far,
     table_box,
 )
-
-BLOCK_HALF = 0.025
-BLOCK_MASS = 0.1
-BLOCK_REST_Z = gripper.TABLE_Z + BLOCK_HALF
 
 
 @dataclasses.dataclass(frozen=True)
@@ -47,17 +47,10 @@ class PickPlace(ManipulationEnv):
     config: PickPlaceConfig
 
     def object_xml(self) -> str:
-        h = BLOCK_HALF
-        return (
-            f'<body name="object" pos="1.3 0.65 {BLOCK_REST_Z}"><freejoint name="object"/>'
-            f'<geom name="object" type="box" size="{h} {h} {h}" mass="{BLOCK_MASS}" '
-            'rgba="0.2 0.4 0.9 1"/></body>'
-        )
+        return cube_xml(1.3, 0.65)
 
     def contact_pairs(self) -> list[tuple[str, str, float]]:
-        return [("object", "table", gripper.TABLE_FRICTION)] + [
-            (f, "object", 1.0) for f in gripper.FINGER_GEOMS
-        ]
+        return cube_contact_pairs()
 
     def _reset_data(self, key: jax.Array) -> tuple[mjx.Data, jax.Array, dict[str, Any]]:
         """Cube on the table within 0.15 m of the centre; goal above the table, >= 0.1 m away."""

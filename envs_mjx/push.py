@@ -17,8 +17,16 @@ from mujoco import mjx
 
 from envs_mjx import gripper
 from envs_mjx.base import State
-from envs_mjx.manipulation import ManipulationConfig, ManipulationEnv, sample_far, table_box
-from envs_mjx.pick_place import BLOCK_HALF, BLOCK_MASS, BLOCK_REST_Z
+from envs_mjx.manipulation import (
+    BLOCK_HALF,
+    BLOCK_REST_Z,
+    ManipulationConfig,
+    ManipulationEnv,
+    cube_contact_pairs,
+    cube_xml,
+    sample_far,
+    table_box,
+)
 
 PUSH_Z = BLOCK_REST_Z  # grip-point height while pushing: the pads sit inside the face
 TRAVEL_Z = BLOCK_REST_Z + 0.06  # height that clears the cube
@@ -48,17 +56,10 @@ class Push(ManipulationEnv):
     subgoal_high = np.array([gripper.WORK_HIGH[0], gripper.WORK_HIGH[1], 0.45])
 
     def object_xml(self) -> str:
-        h = BLOCK_HALF
-        return (
-            f'<body name="object" pos="1.2 0.65 {BLOCK_REST_Z}"><freejoint name="object"/>'
-            f'<geom name="object" type="box" size="{h} {h} {h}" mass="{BLOCK_MASS}" '
-            'rgba="0.2 0.4 0.9 1"/></body>'
-        )
+        return cube_xml(1.2, 0.65)
 
     def contact_pairs(self) -> list[tuple[str, str, float]]:
-        return [("object", "table", gripper.TABLE_FRICTION)] + [
-            (f, "object", 1.0) for f in gripper.FINGER_GEOMS
-        ]
+        return cube_contact_pairs()
 
     def _reset_data(self, key: jax.Array) -> tuple[mjx.Data, jax.Array, dict[str, Any]]:
         """Cube and goal on the table within 0.15 m of the centre, >= 0.1 m apart."""

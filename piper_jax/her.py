@@ -44,6 +44,22 @@ def sample_low(
     )
 
 
+def _high_goals(
+    key: jax.Array, buf: BufferState, batch: int, relabel_prob: jax.Array, k: int
+) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """(episode, high step, goal) of a high-level batch: with `relabel_prob` the goal is the
+    achieved goal at a later high-level step ('future'), else the episode's task goal."""
+    k_ep, k_i, k_future, k_relabel = jax.random.split(key, 4)
+    d = buf.data
+    n = d.subgoal_action.shape[1]
+    ep = buffers.sample_episode_indices(buf, k_ep, batch)
+    i = jax.random.randint(k_i, (batch,), 0, n)
+    future = jax.random.randint(k_future, (batch,), i + 1, n + 1)
+    relabel = jax.random.uniform(k_relabel, (batch,)) < relabel_prob
+    goal = jnp.where(relabel[:, None], d.ag[ep, future * k], d.desired_goal[ep])
+    return ep, i, goal
+
+
 def sample_high(
     key: jax.Array,
     buf: BufferState,
@@ -57,14 +73,8 @@ def sample_high(
     Returns the transitions plus the sampled (episode, high step) indices, so that a learned
     reward can replace the summed one.
     """
-    k_ep, k_i, k_future, k_relabel = jax.random.split(key, 4)
     d = buf.data
-    n = d.subgoal_action.shape[1]
-    ep = buffers.sample_episode_indices(buf, k_ep, batch)
-    i = jax.random.randint(k_i, (batch,), 0, n)
-    future = jax.random.randint(k_future, (batch,), i + 1, n + 1)
-    relabel = jax.random.uniform(k_relabel, (batch,)) < relabel_prob
-    goal = jnp.where(relabel[:, None], d.ag[ep, future * k], d.desired_goal[ep])
+    ep, i, goal = _high_goals(key, buf, batch, relabel_prob, k)
     steps = i[:, None] * k + 1 + jnp.arange(k)[None, :]  # achieved goals after each low step
     reward = reward_fn(d.ag[ep[:, None], steps], goal[:, None, :]).sum(axis=-1)
     transition = Transition(
@@ -95,14 +105,9 @@ def sample_high_hac(
     that missed its subgoal also yields a penalty transition (the proposed subgoal, reward -k,
     no bootstrap); where one exists it is drawn half of the time.
     """
-    k_ep, k_i, k_future, k_relabel, k_pen = jax.random.split(key, 5)
+    k_goals, k_pen = jax.random.split(key)
     d = buf.data
-    n = d.subgoal_action.shape[1]
-    ep = buffers.sample_episode_indices(buf, k_ep, batch)
-    i = jax.random.randint(k_i, (batch,), 0, n)
-    future = jax.random.randint(k_future, (batch,), i + 1, n + 1)
-    relabel = jax.random.uniform(k_relabel, (batch,)) < relabel_prob
-    goal = jnp.where(relabel[:, None], d.ag[ep, future * k], d.desired_goal[ep])
+    ep, i, goal = _high_goals(k_goals, buf, batch, relabel_prob, k)
     reached = d.ag[ep, (i + 1) * k]
     safe_half = jnp.where(half > 0, half, 1.0)
     hindsight_action = jnp.where(half > 0, jnp.clip((reached - centre) / safe_half, -1, 1), 0.0)

@@ -169,6 +169,7 @@ def test_her_high_sums_k_rewards():
         desired_goal=jnp.full((1, 3), 1.0),
         subgoal_action=jnp.zeros((1, n, 3)),
         env_reward=jnp.zeros((1, n)),
+        tested=jnp.zeros((1, n), bool),
     )
     buf = buffers.add(buffers.init(jax.tree.map(lambda x: x[0], ep), 2), ep)
     tr, _, i = her.sample_high(

@@ -15,7 +15,6 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable
-from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -353,11 +352,3 @@ def make_train(config: TrainConfig) -> Trainer:
 def stack_hparams(hparams: list[HParams]) -> HParams:
     """A batch of hyper-parameters for `jax.vmap(train)`."""
     return jax.tree.map(lambda *xs: jnp.stack(xs), *hparams)
-
-
-def tree_any_nonfinite(tree: Any) -> jax.Array:
-    """True if any float leaf of `tree` holds a NaN or an infinity."""
-    leaves = [
-        x for x in jax.tree.leaves(tree) if jnp.issubdtype(jnp.asarray(x).dtype, jnp.floating)
-    ]
-    return jnp.any(jnp.stack([~jnp.all(jnp.isfinite(x)) for x in leaves]))

@@ -65,3 +65,13 @@ def test_record_demo_maze(key):
     assert demo.actions.shape == (env.horizon, env.action_size)
     assert bool(env.is_success(demo.achieved_goals[-1], demo.desired_goal))
     assert float(jnp.abs(demo.actions).max()) <= 1.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("gym_id", sorted(envs_mjx.gym_adapter.GYM_IDS.values()))
+def test_every_task_passes_the_gym_checker(gym_id):
+    env = gymnasium.make(gym_id)
+    check_env(env.unwrapped, skip_render_check=True)
+    obs, _ = env.reset(seed=0)
+    obs, *_ = env.step(env.action_space.sample())
+    assert env.observation_space.contains(obs)

@@ -21,7 +21,7 @@ from flax import struct
 
 # Variants implemented by the trainer; `piper_jax.VARIANTS` lists every known one.
 HIERARCHICAL = ("hier", "piper", "piper_no_v", "piper_no_hr", "piper_no_target", "hac")
-FLAT = ("flat", "rflat", "sac_dense")
+FLAT = ("flat", "rflat", "sac_dense", "dac")
 PIPER_VARIANTS = ("piper", "piper_no_v", "piper_no_hr", "piper_no_target")
 PREFERENCE_VARIANTS = (*PIPER_VARIANTS, "rflat")
 IMPLEMENTED_VARIANTS = (
@@ -34,6 +34,7 @@ IMPLEMENTED_VARIANTS = (
     "rflat",
     "sac_dense",
     "hac",
+    "dac",
 )
 
 # Per-task numbers from the paper (Section 5.1) and the released code (facts file).
@@ -108,6 +109,11 @@ class TrainConfig:
     @property
     def learns_reward(self) -> bool:
         return self.variant in PREFERENCE_VARIANTS
+
+    @property
+    def discriminator(self) -> bool:
+        """DAC: the reward is a discriminator's (demonstration vs agent transitions)."""
+        return self.variant == "dac"
 
     @property
     def dense_reward(self) -> bool:

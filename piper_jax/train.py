@@ -21,7 +21,7 @@ import jax.numpy as jnp
 from flax import struct
 
 import envs_mjx
-from piper_jax import buffers, her, hierarchy, preferences, sac
+from piper_jax import buffers, discriminator, her, hierarchy, preferences, sac
 from piper_jax.buffers import BufferState
 from piper_jax.config import HParams, TrainConfig
 from piper_jax.hierarchy import LowEpisode
@@ -39,6 +39,7 @@ class TrainState:
     high_buffer: BufferState | None
     demo_buffer: BufferState | None  # one scripted demonstration, in the low-level format
     reward: RewardState | None  # the learned reward model (PIPER variants and RFLAT)
+    disc: discriminator.DiscState | None  # DAC's discriminator
     key: jax.Array
     step: jax.Array  # training steps done
     env_steps: jax.Array  # environment steps collected
@@ -86,6 +87,9 @@ def _level_specs(config: TrainConfig, env: envs_mjx.Env) -> tuple[sac.SACSpec, s
     )
     if config.dense_reward:  # distances in metres, a few per step at most
         low_range = dict(q_min=-scale * horizon_return, q_max=0.0)
+    if config.discriminator:  # the discriminator's clipped logit
+        bound = discriminator.REWARD_CLIP * horizon_return
+        low_range = dict(q_min=-bound, q_max=bound)
     low = sac.SACSpec(action_size=env.action_size, **low_range, **common)
     if not config.hierarchical:
         return low, None
@@ -110,7 +114,13 @@ def make_train(config: TrainConfig) -> Trainer:
     num_train_steps = math.ceil(config.total_env_steps / steps_per_train_step)
     num_chunks = math.ceil(num_train_steps / config.steps_per_chunk)
     capacity = config.buffer_episodes or num_chunks * config.steps_per_chunk * n_envs
+    # The paper gives every method one demonstration except on maze; DAC cannot work without one,
+    # so on maze it reads the BFS planner's demonstration for its discriminator only (no BC).
     use_demo = config.use_demo and config.task != "maze"
+    need_demo = use_demo or config.discriminator
+    disc_spec = discriminator.DiscSpec(
+        hidden=tuple(config.reward_hidden), in_size=low_spec.in_size + low_spec.action_size
+    )
     grad_steps = config.updates_per_episode * n_envs
     low_agent_batch = config.low_batch_size - (config.demo_batch_size if use_demo else 0)
     reward_fn = env.compute_reward
@@ -163,7 +173,7 @@ def make_train(config: TrainConfig) -> Trainer:
             buffers.init(hierarchy.high_record(example, k), capacity) if high_spec else None
         )
         demo_buffer = None
-        if use_demo:
+        if need_demo:
             demo = envs_mjx.record_demo(env, k_demo, num_candidates=config.demo_candidates)
             record = LowEpisode(
                 obs=demo.observations,
@@ -182,6 +192,7 @@ def make_train(config: TrainConfig) -> Trainer:
             high_buffer=high_buffer,
             demo_buffer=demo_buffer,
             reward=learner.init(k_reward) if learner else None,
+            disc=discriminator.init(disc_spec, k_reward) if config.discriminator else None,
             key=key,
             step=jnp.int32(0),
             env_steps=jnp.int32(0),
@@ -231,6 +242,10 @@ def make_train(config: TrainConfig) -> Trainer:
         hp = state.hparams
         k_low_batch, k_low, k_high_batch, k_high = jax.random.split(key, 4)
         batch, demo = _low_batches(state, k_low_batch)
+        if config.discriminator:  # DAC: the discriminator's reward for every sampled transition
+            batch = batch.replace(reward=_disc_reward(state, batch))
+            if demo is not None:
+                demo = demo.replace(reward=_disc_reward(state, demo))
         if learner is not None and high_spec is None:  # RFLAT: the flat agent's reward is learned
             k_low_batch, k_rel = jax.random.split(k_low_batch)
             batch = batch.replace(reward=learner.relabel(state.reward, state.low, batch, k_rel))
@@ -272,6 +287,29 @@ def make_train(config: TrainConfig) -> Trainer:
             batch = batch.replace(reward=learner.relabel(state.reward, state.high, batch, k_rel))
         return batch
 
+    def _disc_inputs(state: TrainState, batch: sac.Transition) -> jax.Array:
+        x = sac.preprocess(low_spec, state.low.normalizer, batch.obs, batch.goal)
+        return jnp.concatenate([x, batch.action], axis=-1)
+
+    def _disc_reward(state: TrainState, batch: sac.Transition) -> jax.Array:
+        return discriminator.reward(disc_spec, state.disc, _disc_inputs(state, batch))
+
+    def disc_step(state: TrainState, key: jax.Array) -> tuple[TrainState, dict]:
+        k_agent, k_demo, k_gp = jax.random.split(key, 3)
+        batch = config.reward_batch_size * 4
+        zero = jnp.float32(0.0)  # no relabelling: D compares the task as it was attempted
+        agent = her.sample_low(k_agent, state.low_buffer, batch, zero, reward_fn)
+        expert = her.sample_low(k_demo, state.demo_buffer, batch, zero, reward_fn)
+        disc, metrics = discriminator.update(
+            disc_spec,
+            state.disc,
+            _disc_inputs(state, expert),
+            _disc_inputs(state, agent),
+            k_gp,
+            state.hparams.reward_lr,
+        )
+        return state.replace(disc=disc), {f"disc/{m}": v for m, v in metrics.items()}
+
     def reward_step(state: TrainState, key: jax.Array) -> tuple[TrainState, dict]:
         level = state.high if high_spec is not None else state.low
         buf = state.high_buffer if high_spec is not None else state.low_buffer
@@ -297,6 +335,11 @@ def make_train(config: TrainConfig) -> Trainer:
                 high_buffer=buffers.add(state.high_buffer, hierarchy.high_record(ep, k))
             )
         reward_metrics = {}
+        if config.discriminator:
+            k_grad, k_disc = jax.random.split(k_grad)
+            state, reward_metrics = jax.lax.scan(
+                disc_step, state, jax.random.split(k_disc, reward_steps)
+            )
         if learner is not None:  # reward learning first, then policy learning (Algorithm 1)
             k_grad, k_reward = jax.random.split(k_grad)
             state, reward_metrics = jax.lax.scan(

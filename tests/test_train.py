@@ -205,3 +205,35 @@ def test_hac_end_to_end():
     tested = np.asarray(state.high_buffer.data.tested[: int(state.high_buffer.size)])
     assert 0.0 < tested.mean() < 0.8  # about subgoal_test_fraction = 0.3 of 16 steps
     assert np.isfinite(np.asarray(metrics["high/critic_loss"])).all()
+
+
+def test_discriminator_separates_expert_from_agent():
+    from piper_jax import discriminator
+
+    spec = discriminator.DiscSpec(hidden=(32, 32), in_size=3)
+    state = discriminator.init(spec, jax.random.PRNGKey(0))
+
+    def step(s, key):
+        k1, k2, k3 = jax.random.split(key, 3)
+        expert = jax.random.normal(k1, (64, 3)) + 1.0
+        agent = jax.random.normal(k2, (64, 3)) - 1.0
+        return discriminator.update(spec, s, expert, agent, k3, jnp.float32(3e-3))
+
+    state, metrics = jax.jit(
+        lambda s: jax.lax.scan(step, s, jax.random.split(jax.random.PRNGKey(1), 300))
+    )(state)
+    assert float(metrics["accuracy"][-20:].mean()) > 0.85
+    r_expert = discriminator.reward(spec, state, jnp.ones((1, 3)))
+    r_agent = discriminator.reward(spec, state, -jnp.ones((1, 3)))
+    assert float(r_expert[0]) > 0.0 > float(r_agent[0])
+    assert np.isfinite(np.asarray(metrics["gradient_penalty"])).all()
+
+
+def test_dac_end_to_end_on_maze_with_the_planner_demo():
+    trainer = pj.make_train(tiny("maze", "dac", env_overrides=MAZE_EASY))
+    state = jax.jit(trainer.init)(jax.random.PRNGKey(0), pj.default_hparams("maze", "dac"))
+    assert state.disc is not None and int(state.demo_buffer.size) == 1
+    state, metrics = jax.jit(trainer.run_chunk)(state)
+    assert np.isfinite(np.asarray(metrics["disc/bce"])).all()
+    assert np.isfinite(np.asarray(metrics["low/critic_loss"])).all()
+    assert "low/bc_loss" not in metrics  # maze: the demo feeds the discriminator only

@@ -172,10 +172,8 @@ def predicted_return(
     spec: RewardSpec, params: Any, inputs_fn: Callable, traj: Trajectories, goal: jax.Array
 ) -> jax.Array:
     """Sum over a segment of r_hat(s_i, goal, a_i), `[P]`."""
-    length = traj.obs.shape[1]
     g = jnp.broadcast_to(goal[:, None, :], (*traj.obs.shape[:2], goal.shape[-1]))
     x = inputs_fn(traj.obs, g, traj.action)
-    del length
     return spec.net.apply(params, x).sum(-1)
 
 

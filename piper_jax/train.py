@@ -242,15 +242,13 @@ def make_train(config: TrainConfig) -> Trainer:
         hp = state.hparams
         k_low_batch, k_low, k_high_batch, k_high = jax.random.split(key, 4)
         batch, demo = _low_batches(state, k_low_batch)
+        # `batch` already holds the demo rows; the BC term reads only their states and actions,
+        # so learned rewards are computed for `batch` alone.
         if config.discriminator:  # DAC: the discriminator's reward for every sampled transition
             batch = batch.replace(reward=_disc_reward(state, batch))
-            if demo is not None:
-                demo = demo.replace(reward=_disc_reward(state, demo))
         if learner is not None and high_spec is None:  # RFLAT: the flat agent's reward is learned
             k_low_batch, k_rel = jax.random.split(k_low_batch)
             batch = batch.replace(reward=learner.relabel(state.reward, state.low, batch, k_rel))
-            if demo is not None:
-                demo = demo.replace(reward=learner.relabel(state.reward, state.low, demo, k_rel))
         low, metrics = sac.update(low_spec, state.low, batch, k_low, hp, jnp.float32(0.0), demo)
         metrics = {f"low/{m}": v for m, v in metrics.items()}
         state = state.replace(low=low)

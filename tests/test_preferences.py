@@ -4,6 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from toy import MAZE_EASY, tiny
 
 import envs_mjx
 import piper_jax as pj
@@ -123,31 +124,9 @@ def test_reward_model_learns_a_known_preference():
     assert float(metrics["loss"][-50:].mean()) < float(metrics["loss"][:10].mean())
 
 
-TINY = dict(
-    num_envs=2,
-    hidden=(32, 32),
-    reward_hidden=(32, 32),
-    low_batch_size=32,
-    high_batch_size=16,
-    demo_batch_size=8,
-    updates_per_episode=2,
-    reward_updates_per_episode=2,
-    reward_batch_size=8,
-    steps_per_chunk=2,
-    eval_episodes=2,
-    demo_candidates=2,
-)
-
-
-def tiny(task, variant, **changes):
-    cfg = pj.task_config(task, variant, **{**TINY, **changes})
-    return cfg.with_overrides(total_env_steps=cfg.steps_per_chunk * cfg.num_envs * 60)
-
-
 @pytest.fixture(scope="module")
 def piper_maze():
-    env_overrides = (("layout", "open"), ("goal_radius_cells", 3), ("horizon", 60))
-    return pj.make_train(tiny("maze", "piper", env_overrides=env_overrides))
+    return pj.make_train(tiny("maze", "piper", env_overrides=MAZE_EASY))
 
 
 def test_high_level_rewards_come_from_the_target_network(piper_maze):

@@ -4,31 +4,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from toy import MAZE_EASY, tiny
 
 import piper_jax as pj
-
-TINY = dict(
-    num_envs=2,
-    hidden=(32, 32),
-    low_batch_size=32,
-    high_batch_size=16,
-    demo_batch_size=8,
-    updates_per_episode=2,
-    steps_per_chunk=2,
-    eval_episodes=2,
-    demo_candidates=2,
-)
-MAZE_EASY = (("layout", "open"), ("goal_radius_cells", 3), ("horizon", 60))
-
-
-def tiny(task, variant, **changes):
-    cfg = pj.task_config(task, variant, **{**TINY, **changes})
-    return cfg.with_overrides(total_env_steps=2 * cfg.steps_per_chunk * cfg.num_envs * 60)
 
 
 @pytest.fixture(scope="module")
 def hier_maze():
-    trainer = pj.make_train(tiny("maze", "hier", env_overrides=MAZE_EASY))
+    trainer = pj.make_train(tiny("maze", "hier", chunks=2, env_overrides=MAZE_EASY))
     hp = pj.default_hparams("maze")
     return trainer, hp
 

@@ -1,0 +1,26 @@
+"""Toy-size training configurations shared by the trainer and preference tests."""
+
+import piper_jax as pj
+
+TINY = dict(
+    num_envs=2,
+    hidden=(32, 32),
+    reward_hidden=(32, 32),
+    low_batch_size=32,
+    high_batch_size=16,
+    demo_batch_size=8,
+    updates_per_episode=2,
+    reward_updates_per_episode=2,
+    reward_batch_size=8,
+    steps_per_chunk=2,
+    eval_episodes=2,
+    demo_candidates=2,
+)
+# An open maze with goals within 3 cells and 60-step episodes: cheap, and learnable.
+MAZE_EASY = (("layout", "open"), ("goal_radius_cells", 3), ("horizon", 60))
+
+
+def tiny(task: str, variant: str, chunks: int = 1, **changes) -> pj.TrainConfig:
+    """A toy config of `task`/`variant` whose budget is `chunks` chunks of 60-step episodes."""
+    cfg = pj.task_config(task, variant, **{**TINY, **changes})
+    return cfg.with_overrides(total_env_steps=chunks * cfg.steps_per_chunk * cfg.num_envs * 60)

@@ -302,20 +302,37 @@ class Kitchen(Env):
     def demo_action(self, state: State) -> jax.Array:
         """Approach, grasp and pull the handle along the door's arc (pure JAX, resolved IK)."""
         data = state.data
-        hand = data.site_xpos[self._grasp_site]
-        jacp, jacr = mjx.jac(self.mjx_model, data, hand, self._hand_body)
-        arm_dofs = self._robot_dofadr[:7]
+        hand, hand_rot, jac = self._hand_kinematics(data)
         angle, _ = self._door(data)
         return _demo_controller(
             qpos=data.qpos[self._robot_qadr],
             hand=hand,
-            hand_rot=data.site_xmat[self._grasp_site],
-            jac=jnp.concatenate([jacp[arm_dofs].T, jacr[arm_dofs].T]),
+            hand_rot=hand_rot,
+            jac=jac,
             handle=data.site_xpos[self._handle_site],
             door_angle=angle,
             door_target=self.config.door_target,
             pitch=self.config.grasp_pitch,
         )
+
+    def reach_action(self, state: State, target: jax.Array, finger: jax.Array) -> jax.Array:
+        """Resolved-rate action moving the grasp site towards `target` (world xyz), the hand
+        facing the door as in the demo's approach, with finger command `finger` (-1 closes)."""
+        data = state.data
+        hand, hand_rot, jac = self._hand_kinematics(data)
+        angle, _ = self._door(data)
+        qpos = data.qpos[self._robot_qadr]
+        rot = _grasp_rotation(angle, self.config.grasp_pitch)
+        arm = _resolved_rate(qpos, hand, hand_rot, jac, target, rot)
+        return jnp.concatenate([arm, jnp.stack([finger, finger])]).astype(jnp.float32)
+
+    def _hand_kinematics(self, data: mjx.Data) -> tuple[jax.Array, jax.Array, jax.Array]:
+        """Grasp-site position, its rotation and the (6, 7) Jacobian over the arm joints."""
+        hand = data.site_xpos[self._grasp_site]
+        jacp, jacr = mjx.jac(self.mjx_model, data, hand, self._hand_body)
+        arm_dofs = self._robot_dofadr[:7]
+        jac = jnp.concatenate([jacp[arm_dofs].T, jacr[arm_dofs].T])
+        return hand, data.site_xmat[self._grasp_site], jac
 
 
 # A posture in the middle of the pull (IK of the handle at -0.4 rad): the null-space pull keeps
@@ -371,6 +388,20 @@ def _demo_controller(
     target = jnp.where(grasped, pull_target, approach_target)
     target_rot = jnp.where(grasped, _grasp_rotation(pull_angle, pitch), approach_rot)
 
+    arm = _resolved_rate(qpos, hand, hand_rot, jac, target, target_rot)
+    finger = jnp.where(close, -1.0, 1.0)
+    return jnp.concatenate([arm, jnp.stack([finger, finger])]).astype(jnp.float32)
+
+
+def _resolved_rate(
+    qpos: jax.Array,
+    hand: jax.Array,
+    hand_rot: jax.Array,
+    jac: jax.Array,
+    target: jax.Array,
+    target_rot: jax.Array,
+) -> jax.Array:
+    """Normalised arm joint velocities (7) driving the hand to `target` and `target_rot`."""
     linear = 5.0 * (target - hand)
     linear = linear / jnp.maximum(1.0, jnp.linalg.norm(linear) / 0.4)  # at most 0.4 m/s
     rot_error = 0.5 * jnp.sum(jnp.cross(hand_rot.T, target_rot.T), axis=0)
@@ -383,6 +414,4 @@ def _demo_controller(
     null = jnp.eye(7) - pinv @ jac
     dq = pinv @ twist + null @ (1.0 * (jnp.asarray(_NOMINAL_QPOS) - qpos[:7]))
     arm = dq / MAX_VELOCITY[:7]
-    arm = arm / jnp.maximum(1.0, jnp.max(jnp.abs(arm)))  # keep the direction when saturating
-    finger = jnp.where(close, -1.0, 1.0)
-    return jnp.concatenate([arm, jnp.stack([finger, finger])]).astype(jnp.float32)
+    return arm / jnp.maximum(1.0, jnp.max(jnp.abs(arm)))  # keep the direction when saturating

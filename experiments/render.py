@@ -28,8 +28,6 @@ def run(out_dir: str, path: str, member: int = 0, seed: int = 0, size: int = 320
     import mujoco
 
     from experiments.evaluate_run import load_latest
-    from piper_jax import hierarchy
-    from piper_jax.train import _level_specs
 
     ext = os.path.splitext(path)[1].lower()
     if ext not in (".gif", ".mp4"):
@@ -38,13 +36,9 @@ def run(out_dir: str, path: str, member: int = 0, seed: int = 0, size: int = 320
     if not 0 <= member < len(record["members"]):
         raise UsageError(f"--member must be in [0, {len(record['members'])})")
     env = trainer.env
-    low_spec, high_spec = _level_specs(trainer.config, env)
     one = jax.tree.map(lambda x: x[member], state)
-    _, (qpos, mocap) = jax.jit(
-        lambda s, k: hierarchy.rollout(
-            env, low_spec, high_spec, s.low, s.high, k, jax.numpy.bool_(False), True, True
-        )
-    )(one, jax.random.PRNGKey(seed))
+    episode = jax.jit(lambda s, k: trainer.episode(s, k, deterministic=True, record_physics=True))
+    _, (qpos, mocap) = episode(one, jax.random.PRNGKey(seed))
     qpos, mocap = np.asarray(qpos), np.asarray(mocap)
     model = env.mj_model
     data = mujoco.MjData(model)

@@ -20,7 +20,7 @@ import jax.numpy as jnp
 from flax import struct
 
 # Variants implemented by the trainer; `piper_jax.VARIANTS` lists every known one.
-HIERARCHICAL = ("hier", "piper", "piper_no_v", "piper_no_hr", "piper_no_target", "hac")
+HIERARCHICAL = ("hier", "piper", "piper_no_v", "piper_no_hr", "piper_no_target", "hac", "raps")
 FLAT = ("flat", "rflat", "sac_dense", "dac")
 PIPER_VARIANTS = ("piper", "piper_no_v", "piper_no_hr", "piper_no_target")
 PREFERENCE_VARIANTS = (*PIPER_VARIANTS, "rflat")
@@ -35,6 +35,7 @@ IMPLEMENTED_VARIANTS = (
     "sac_dense",
     "hac",
     "dac",
+    "raps",
 )
 
 # Per-task numbers from the paper (Section 5.1) and the released code (facts file).
@@ -114,6 +115,11 @@ class TrainConfig:
     def discriminator(self) -> bool:
         """DAC: the reward is a discriminator's (demonstration vs agent transitions)."""
         return self.variant == "dac"
+
+    @property
+    def primitives(self) -> bool:
+        """RAPS: the high level picks hand-designed primitives; no low-level policy learns."""
+        return self.variant == "raps"
 
     @property
     def dense_reward(self) -> bool:

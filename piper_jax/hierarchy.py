@@ -12,6 +12,7 @@ import numpy as np
 from flax import struct
 
 from envs_mjx import Env
+from envs_mjx.primitives import Primitives
 from piper_jax import sac
 
 
@@ -24,7 +25,7 @@ class Episode:
     low_goal: jax.Array  # [T, goal], the low level's goal (subgoal, or task goal when flat)
     action: jax.Array  # [T, action]
     desired_goal: jax.Array  # [goal]
-    subgoal_action: jax.Array  # [n, goal], the high level's normalised actions in [-1, 1]
+    subgoal_action: jax.Array  # [n, goal] (RAPS: [n, primitive action]), high actions in [-1, 1]
     env_reward: jax.Array  # [T], the environment's reward
     tested: jax.Array  # [n] bool, HAC's subgoal tests (the low level acted greedily)
     success: jax.Array  # bool, at the end of the episode
@@ -90,8 +91,13 @@ def rollout(
     deterministic: bool = False,
     record_physics: bool = False,
     test_prob: float = 0.0,
+    primitives: Primitives | None = None,
 ) -> Episode | tuple[Episode, tuple[jax.Array, jax.Array]]:
     """One episode from a fresh reset; uniform random actions where `random_actions` is true.
+
+    With `primitives` (RAPS), the high level's action names a primitive and its arguments, and
+    the primitive's fixed controller acts for the k steps instead of the low-level policy (the
+    low level's goal is then recorded as the task goal; nothing reads it).
 
     With `test_prob > 0` (HAC), each high-level step is a subgoal test with that probability: the
     low level then acts greedily (tanh of its mean), so a missed subgoal is the subgoal's fault.
@@ -113,18 +119,21 @@ def rollout(
             )
             uniform = jax.random.uniform(k_rand, policy.shape, minval=-1.0, maxval=1.0)
             sub_action = jnp.where(random_actions, uniform, policy)
-            subgoal = centre + half * sub_action
+            subgoal = s.obs["desired_goal"] if primitives else centre + half * sub_action
         else:
             sub_action = jnp.zeros((env.goal_size,), jnp.float32)
             subgoal = s.obs["desired_goal"]
 
         def low_step(s, key):
-            k_pi, k_rand = jax.random.split(key)
-            policy = sac.act(
-                low_spec, low, s.obs["observation"], subgoal, k_pi, deterministic or tested
-            )
-            uniform = jax.random.uniform(k_rand, policy.shape, minval=-1.0, maxval=1.0)
-            action = jnp.where(random_actions, uniform, policy)
+            if primitives is not None:
+                action = primitives.action(s, sub_action)
+            else:
+                k_pi, k_rand = jax.random.split(key)
+                policy = sac.act(
+                    low_spec, low, s.obs["observation"], subgoal, k_pi, deterministic or tested
+                )
+                uniform = jax.random.uniform(k_rand, policy.shape, minval=-1.0, maxval=1.0)
+                action = jnp.where(random_actions, uniform, policy)
             nxt = env.step(s, action)
             out = (s.obs["observation"], s.obs["achieved_goal"], action, nxt.reward)
             if record_physics:

@@ -21,6 +21,7 @@ import jax.numpy as jnp
 from flax import struct
 
 import envs_mjx
+from envs_mjx.primitives import make_primitives
 from piper_jax import buffers, discriminator, her, hierarchy, preferences, sac
 from piper_jax.buffers import BufferState
 from piper_jax.config import HParams, TrainConfig
@@ -58,11 +59,13 @@ class Trainer:
     high_batch: Callable[[TrainState, jax.Array], sac.Transition] | None
     train: Callable[[jax.Array, HParams], tuple[TrainState, dict]]
     evaluate: Callable[[TrainState, jax.Array], jax.Array]
+    episode: Callable[..., hierarchy.Episode]  # (state, key, deterministic, record_physics)
     num_chunks: int
     env_steps_per_chunk: int
 
 
 def _level_specs(config: TrainConfig, env: envs_mjx.Env) -> tuple[sac.SACSpec, sac.SACSpec | None]:
+    """The two levels' SAC specs (the high one None for flat variants)."""
     horizon_return = 1.0 / (1.0 - config.gamma)
     common = dict(
         obs_size=env.observation_size,
@@ -97,7 +100,8 @@ def _level_specs(config: TrainConfig, env: envs_mjx.Env) -> tuple[sac.SACSpec, s
     high_range = (
         learned_range if learned else dict(q_min=-env.subgoal_period * horizon_return, q_max=0.0)
     )
-    high = sac.SACSpec(action_size=env.goal_size, **high_range, **common)
+    high_actions = make_primitives(env).action_size if config.primitives else env.goal_size
+    high = sac.SACSpec(action_size=high_actions, **high_range, **common)
     return low, high
 
 
@@ -116,7 +120,8 @@ def make_train(config: TrainConfig) -> Trainer:
     capacity = config.buffer_episodes or num_chunks * config.steps_per_chunk * n_envs
     # The paper gives every method one demonstration except on maze; DAC cannot work without one,
     # so on maze it reads the BFS planner's demonstration for its discriminator only (no BC).
-    use_demo = config.use_demo and config.task != "maze"
+    # RAPS has no low-level policy to imitate the demonstration with.
+    use_demo = config.use_demo and config.task != "maze" and not config.primitives
     need_demo = use_demo or config.discriminator
     disc_spec = discriminator.DiscSpec(
         hidden=tuple(config.reward_hidden), in_size=low_spec.in_size + low_spec.action_size
@@ -130,29 +135,40 @@ def make_train(config: TrainConfig) -> Trainer:
     )
     reward_steps = config.reward_updates_per_episode * n_envs
 
-    def _rollout(state: TrainState, key: jax.Array, random_actions, deterministic: bool, count):
-        keys = jax.random.split(key, count)
+    primitives = make_primitives(env) if config.primitives else None
+    learns_low = not config.primitives  # RAPS: fixed controllers act below the high level
+
+    def episode(
+        state: TrainState,
+        key: jax.Array,
+        deterministic: bool = True,
+        record_physics: bool = False,
+        random_actions: jax.Array | bool = False,
+    ):
+        """One episode of the current policies from a fresh reset (see `hierarchy.rollout`)."""
         test_prob = config.subgoal_test_fraction if config.variant == "hac" else 0.0
-        fn = lambda kk: hierarchy.rollout(
+        return hierarchy.rollout(
             env,
             low_spec,
             high_spec,
             state.low,
             state.high,
-            kk,
-            random_actions,
+            key,
+            jnp.asarray(random_actions),
             deterministic,
+            record_physics,
             test_prob=0.0 if deterministic else test_prob,
+            primitives=primitives,
         )
-        return jax.vmap(fn)(keys)
+
+    def _rollout(state: TrainState, key: jax.Array, random_actions, deterministic: bool, count):
+        fn = lambda kk: episode(state, kk, deterministic, False, random_actions)
+        return jax.vmap(fn)(jax.random.split(key, count))
 
     def _empty_episode() -> hierarchy.Episode:
-        dummy = init_levels(jax.random.PRNGKey(0), None)
-        return jax.eval_shape(
-            lambda: hierarchy.rollout(
-                env, low_spec, high_spec, dummy[0], dummy[1], jax.random.PRNGKey(0), True
-            )
-        )
+        low, high = init_levels(jax.random.PRNGKey(0), None)
+        dummy = TrainState(low, high, *([None] * 5), jax.random.PRNGKey(0), 0, 0, None)
+        return jax.eval_shape(lambda: episode(dummy, jax.random.PRNGKey(0), False))
 
     def init_levels(key, hp):
         coef = jnp.float32(0.05) if hp is None else hp.entropy_coef
@@ -168,7 +184,7 @@ def make_train(config: TrainConfig) -> Trainer:
         k_levels, k_demo, k_reward, key = jax.random.split(key, 4)
         low, high = init_levels(k_levels, hparams)
         example = zeros_like(episode_shape)
-        low_buffer = buffers.init(hierarchy.low_record(example), capacity)
+        low_buffer = buffers.init(hierarchy.low_record(example), capacity) if learns_low else None
         high_buffer = (
             buffers.init(hierarchy.high_record(example, k), capacity) if high_spec else None
         )
@@ -200,10 +216,11 @@ def make_train(config: TrainConfig) -> Trainer:
         )
 
     def _update_normalizers(state: TrainState, ep: hierarchy.Episode) -> TrainState:
-        obs_t = ep.obs[:, :-1]
-        low_norm = state.low.normalizer.update(jnp.concatenate([obs_t, ep.low_goal], -1))
-        low_norm = low_norm.update(jnp.concatenate([obs_t, ep.ag[:, 1:]], -1))
-        state = state.replace(low=state.low.replace(normalizer=low_norm))
+        if learns_low:
+            obs_t = ep.obs[:, :-1]
+            low_norm = state.low.normalizer.update(jnp.concatenate([obs_t, ep.low_goal], -1))
+            low_norm = low_norm.update(jnp.concatenate([obs_t, ep.ag[:, 1:]], -1))
+            state = state.replace(low=state.low.replace(normalizer=low_norm))
         if high_spec is None:
             return state
         obs_h = ep.obs[:, :-1:k]
@@ -239,29 +256,35 @@ def make_train(config: TrainConfig) -> Trainer:
         return both, demo
 
     def grad_step(state: TrainState, key: jax.Array) -> tuple[TrainState, dict]:
-        hp = state.hparams
         k_low_batch, k_low, k_high_batch, k_high = jax.random.split(key, 4)
-        batch, demo = _low_batches(state, k_low_batch)
-        # `batch` already holds the demo rows; the BC term reads only their states and actions,
-        # so learned rewards are computed for `batch` alone.
-        if config.discriminator:  # DAC: the discriminator's reward for every sampled transition
-            batch = batch.replace(reward=_disc_reward(state, batch))
-        if learner is not None and high_spec is None:  # RFLAT: the flat agent's reward is learned
-            k_low_batch, k_rel = jax.random.split(k_low_batch)
-            batch = batch.replace(reward=learner.relabel(state.reward, state.low, batch, k_rel))
-        low, metrics = sac.update(low_spec, state.low, batch, k_low, hp, jnp.float32(0.0), demo)
-        metrics = {f"low/{m}": v for m, v in metrics.items()}
-        state = state.replace(low=low)
+        metrics = {}
+        if learns_low:
+            state, metrics = _low_update(state, k_low_batch, k_low)
         if high_spec is not None:
             hbatch = high_batch(state, k_high_batch)
             high, hmetrics = sac.update(
-                high_spec, state.high, hbatch, k_high, hp, hp.high_action_l2
+                high_spec, state.high, hbatch, k_high, state.hparams, state.hparams.high_action_l2
             )
             metrics.update({f"high/{m}": v for m, v in hmetrics.items()})
             state = state.replace(high=high)
         if config.polyak_every == "grad":
             state = _polyak(state)
         return state, metrics
+
+    def _low_update(state: TrainState, k_batch: jax.Array, k_update: jax.Array):
+        """One low-level SAC step on agent (and demo) transitions, rewarded per the variant."""
+        batch, demo = _low_batches(state, k_batch)
+        # `batch` already holds the demo rows; the BC term reads only their states and actions,
+        # so learned rewards are computed for `batch` alone.
+        if config.discriminator:  # DAC: the discriminator's reward for every sampled transition
+            batch = batch.replace(reward=_disc_reward(state, batch))
+        if learner is not None and high_spec is None:  # RFLAT: the flat agent's reward is learned
+            k_batch, k_rel = jax.random.split(k_batch)
+            batch = batch.replace(reward=learner.relabel(state.reward, state.low, batch, k_rel))
+        low, metrics = sac.update(
+            low_spec, state.low, batch, k_update, state.hparams, jnp.float32(0.0), demo
+        )
+        return state.replace(low=low), {f"low/{m}": v for m, v in metrics.items()}
 
     def high_batch(state: TrainState, key: jax.Array) -> sac.Transition:
         """The high level's SAC batch: HER-relabelled, rewarded per the variant."""
@@ -318,7 +341,7 @@ def make_train(config: TrainConfig) -> Trainer:
 
     def _polyak(state: TrainState) -> TrainState:
         p = state.hparams.polyak
-        low = sac.polyak_update(state.low, p)
+        low = sac.polyak_update(state.low, p) if learns_low else state.low
         high = sac.polyak_update(state.high, p) if high_spec is not None else None
         return state.replace(low=low, high=high)
 
@@ -327,7 +350,9 @@ def make_train(config: TrainConfig) -> Trainer:
         random_actions = state.step * n_envs < config.warmup_episodes
         ep = _rollout(state, k_roll, random_actions, False, n_envs)
         state = _update_normalizers(state, ep)
-        state = state.replace(low_buffer=buffers.add(state.low_buffer, hierarchy.low_record(ep)))
+        if learns_low:
+            low_buffer = buffers.add(state.low_buffer, hierarchy.low_record(ep))
+            state = state.replace(low_buffer=low_buffer)
         if high_spec is not None:
             state = state.replace(
                 high_buffer=buffers.add(state.high_buffer, hierarchy.high_record(ep, k))
@@ -385,6 +410,7 @@ def make_train(config: TrainConfig) -> Trainer:
         high_batch=high_batch if high_spec is not None else None,
         train=train,
         evaluate=evaluate,
+        episode=episode,
         num_chunks=num_chunks,
         env_steps_per_chunk=config.steps_per_chunk * steps_per_train_step,
     )

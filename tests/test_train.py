@@ -220,3 +220,28 @@ def test_dac_end_to_end_on_maze_with_the_planner_demo():
     assert np.isfinite(np.asarray(metrics["disc/bce"])).all()
     assert np.isfinite(np.asarray(metrics["low/critic_loss"])).all()
     assert "low/bc_loss" not in metrics  # maze: the demo feeds the discriminator only
+
+
+def test_raps_end_to_end_only_the_high_level_learns():
+    trainer = pj.make_train(tiny("maze", "raps", env_overrides=MAZE_EASY))
+    state0 = jax.jit(trainer.init)(jax.random.PRNGKey(0), pj.default_hparams("maze", "raps"))
+    assert state0.low_buffer is None and state0.demo_buffer is None
+    assert state0.high_buffer.data.subgoal_action.shape[-1] == 2  # reach(x, y)
+    state, metrics = jax.jit(trainer.run_chunk)(state0)
+    assert np.isfinite(np.asarray(metrics["high/critic_loss"])).all()
+    assert not any(name.startswith("low/") for name in metrics)
+    _leaves_close(state.low, state0.low)  # the low level never moves
+    assert not np.allclose(
+        jax.tree.leaves(state.high.actor)[0], jax.tree.leaves(state0.high.actor)[0]
+    )
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("task", ["maze", "pick_place", "push", "hollow", "kitchen"])
+@pytest.mark.parametrize("variant", ["hac", "dac", "sac_dense", "raps"])
+def test_every_baseline_on_every_task(task, variant):
+    trainer = pj.make_train(tiny(task, variant))
+    state = jax.jit(trainer.init)(jax.random.PRNGKey(0), pj.default_hparams(task, variant))
+    state, metrics = jax.jit(trainer.run_chunk)(state)
+    losses = [v for name, v in metrics.items() if name.endswith("critic_loss")]
+    assert losses and all(np.isfinite(np.asarray(v)).all() for v in losses)

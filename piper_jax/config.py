@@ -21,7 +21,7 @@ from flax import struct
 
 # Variants implemented by the trainer; `piper_jax.VARIANTS` lists every known one.
 HIERARCHICAL = ("hier", "piper", "piper_no_v", "piper_no_hr", "piper_no_target", "hac", "raps")
-FLAT = ("flat", "rflat", "sac_dense", "dac")
+FLAT = ("flat", "rflat", "sac_dense", "dac", "pebble_dense")
 PIPER_VARIANTS = ("piper", "piper_no_v", "piper_no_hr", "piper_no_target")
 PREFERENCE_VARIANTS = (*PIPER_VARIANTS, "rflat")
 IMPLEMENTED_VARIANTS = (
@@ -36,6 +36,7 @@ IMPLEMENTED_VARIANTS = (
     "hac",
     "dac",
     "raps",
+    "pebble_dense",
 )
 
 # Per-task numbers from the paper (Section 5.1) and the released code (facts file).
@@ -100,6 +101,14 @@ class TrainConfig:
     reward_at: str = "current"  # r_hat(s_t, g*, g_t) (paper) or "next": (s_{t+k}, pi_H(s_{t+k}))
     # HAC: the fraction of high-level steps that are subgoal tests
     subgoal_test_fraction: float = 0.3
+    # PEBBLE-Dense: ensemble, segments, queries per session, candidate factor, label budget
+    pebble_members: int = 3
+    pebble_segment: int = 50  # low-level steps per segment (capped at the horizon)
+    pebble_queries: int = 20  # labels per feedback session
+    pebble_candidates: int = 10  # candidate pairs drawn per label (disagreement selection)
+    pebble_feedback: int = 1000  # total label budget
+    pebble_query_every: int = 1  # training steps between feedback sessions
+    pebble_unsup_steps: int = 0  # training steps of unsupervised (state-entropy) pre-training
     # evaluation
     eval_episodes: int = 10  # per seed, deterministic policies, fresh episodes
 
@@ -126,6 +135,11 @@ class TrainConfig:
         """SAC-Dense: the env's hand-designed dense reward, read from the buffer."""
         return self.variant == "sac_dense"
 
+    @property
+    def pebble(self) -> bool:
+        """PEBBLE-Dense: an ensemble reward model from scripted-teacher preferences."""
+        return self.variant == "pebble_dense"
+
     def validate(self) -> None:
         """Raises ValueError naming the offending field; called before anything compiles."""
         import envs_mjx
@@ -140,16 +154,19 @@ class TrainConfig:
         positive = (
             "num_envs total_env_steps steps_per_chunk updates_per_episode low_batch_size "
             "high_batch_size demo_candidates eval_episodes reward_batch_size "
-            "reward_updates_per_episode"
+            "reward_updates_per_episode pebble_members pebble_segment pebble_queries "
+            "pebble_candidates pebble_feedback pebble_query_every"
         ).split()
         for name in positive:
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value <= 0:
                 raise ValueError(f"{name}: expected a positive integer, got {value!r}")
-        for name in ("warmup_episodes", "buffer_episodes", "demo_batch_size"):
+        for name in ("warmup_episodes", "buffer_episodes", "demo_batch_size", "pebble_unsup_steps"):
             value = getattr(self, name)
             if not isinstance(value, int) or value < 0:
                 raise ValueError(f"{name}: expected a non-negative integer, got {value!r}")
+        if self.pebble_queries > self.pebble_feedback:
+            raise ValueError("pebble_queries: must not exceed the budget pebble_feedback")
         if self.use_demo and self.demo_batch_size >= self.low_batch_size:
             raise ValueError("demo_batch_size: must be smaller than low_batch_size")
         if not self.hidden or any(h <= 0 for h in self.hidden):
@@ -212,6 +229,7 @@ VARIANT_HPARAMS: dict[str, dict[str, float]] = {
     "piper_no_target": {"reward_polyak": 0.0},
     "rflat": {"value_reg_weight": 0.0},
     "sac_dense": {"relabel_prob": 0.0},  # a dense reward needs no hindsight relabelling
+    "pebble_dense": {"relabel_prob": 0.0},  # the teacher judged the goals as attempted
 }
 
 

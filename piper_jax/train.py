@@ -23,6 +23,7 @@ from flax import struct
 import envs_mjx
 from envs_mjx.primitives import make_primitives
 from piper_jax import buffers, discriminator, her, hierarchy, preferences, sac
+from piper_jax import pebble as pebble_lib
 from piper_jax.buffers import BufferState
 from piper_jax.config import HParams, TrainConfig
 from piper_jax.hierarchy import LowEpisode
@@ -41,6 +42,7 @@ class TrainState:
     demo_buffer: BufferState | None  # one scripted demonstration, in the low-level format
     reward: RewardState | None  # the learned reward model (PIPER variants and RFLAT)
     disc: discriminator.DiscState | None  # DAC's discriminator
+    pebble: pebble_lib.PebbleState | None  # PEBBLE's ensemble and labelled pairs
     key: jax.Array
     step: jax.Array  # training steps done
     env_steps: jax.Array  # environment steps collected
@@ -85,7 +87,7 @@ def _level_specs(config: TrainConfig, env: envs_mjx.Env) -> tuple[sac.SACSpec, s
     learned_range = dict(q_min=-scale * horizon_return, q_max=scale * horizon_return)
     low_range = (
         learned_range
-        if learned and not config.hierarchical
+        if (learned and not config.hierarchical) or config.pebble
         else dict(q_min=-horizon_return, q_max=0.0)
     )
     if config.dense_reward:  # distances in metres, a few per step at most
@@ -109,7 +111,7 @@ def make_train(config: TrainConfig) -> Trainer:
     """Builds the pure training functions of `config` (validated before anything compiles)."""
     config.validate()
     env_overrides = dict(config.env_overrides)
-    if config.dense_reward:
+    if config.dense_reward or config.pebble:  # PEBBLE's teacher reads the dense reward
         env_overrides["reward_type"] = "dense"
     env = envs_mjx.make(config.task, **env_overrides)
     low_spec, high_spec = _level_specs(config, env)
@@ -134,6 +136,16 @@ def make_train(config: TrainConfig) -> Trainer:
         make_reward_learner(config, env, low_spec, high_spec) if config.learns_reward else None
     )
     reward_steps = config.reward_updates_per_episode * n_envs
+    pebble_spec = pebble_lib.PebbleSpec(
+        hidden=tuple(config.reward_hidden),
+        activation=config.reward_activation,
+        in_size=low_spec.in_size + low_spec.action_size,
+        members=config.pebble_members,
+        segment=min(config.pebble_segment, horizon),
+        queries=config.pebble_queries,
+        candidates=config.pebble_candidates,
+        budget=config.pebble_feedback,
+    )
 
     primitives = make_primitives(env) if config.primitives else None
     learns_low = not config.primitives  # RAPS: fixed controllers act below the high level
@@ -167,7 +179,10 @@ def make_train(config: TrainConfig) -> Trainer:
 
     def _empty_episode() -> hierarchy.Episode:
         low, high = init_levels(jax.random.PRNGKey(0), None)
-        dummy = TrainState(low, high, *([None] * 5), jax.random.PRNGKey(0), 0, 0, None)
+        none = dict.fromkeys(("low_buffer", "high_buffer", "demo_buffer", "reward", "disc"))
+        dummy = TrainState(
+            low=low, high=high, **none, pebble=None, key=None, step=0, env_steps=0, hparams=None
+        )
         return jax.eval_shape(lambda: episode(dummy, jax.random.PRNGKey(0), False))
 
     def init_levels(key, hp):
@@ -209,11 +224,67 @@ def make_train(config: TrainConfig) -> Trainer:
             demo_buffer=demo_buffer,
             reward=learner.init(k_reward) if learner else None,
             disc=discriminator.init(disc_spec, k_reward) if config.discriminator else None,
+            pebble=_pebble_init(k_reward) if config.pebble else None,
             key=key,
             step=jnp.int32(0),
             env_steps=jnp.int32(0),
             hparams=hparams,
         )
+
+    def _pebble_init(key: jax.Array) -> pebble_lib.PebbleState:
+        seg = lambda size: jnp.zeros((pebble_spec.segment, size), jnp.float32)
+        obs, goal, act = seg(env.observation_size), seg(env.goal_size), seg(env.action_size)
+        example = pebble_lib.LabelledPair(obs, goal, act, obs, goal, act, jnp.float32(0.0))
+        return pebble_lib.init(pebble_spec, key, example)
+
+    def _pebble_inputs(state: TrainState):
+        def fn(obs, goal, action):
+            x = sac.preprocess(low_spec, state.low.normalizer, obs, goal)
+            return jnp.concatenate([x, action], axis=-1)
+
+        return fn
+
+    def _pebble_reward(state: TrainState, batch: sac.Transition) -> jax.Array:
+        """Ensemble-mean r_hat, or the state-entropy reward during unsupervised pre-training."""
+        learned = pebble_lib.reward(
+            pebble_spec,
+            state.pebble.params,
+            _pebble_inputs(state)(batch.obs, batch.goal, batch.action),
+        )
+        if not config.pebble_unsup_steps:
+            return learned
+        nxt = sac.preprocess(low_spec, state.low.normalizer, batch.next_obs, batch.goal)
+        intrinsic = pebble_lib.entropy_reward(nxt)
+        return jnp.where(state.step < config.pebble_unsup_steps, intrinsic, learned)
+
+    def pebble_step(state: TrainState, key: jax.Array) -> tuple[TrainState, dict]:
+        """A feedback session when one is due and budget remains, then the ensemble's updates."""
+        k_query, k_update = jax.random.split(key)
+        ps = state.pebble
+        inputs = _pebble_inputs(state)
+        due = (state.step % config.pebble_query_every == 0) & (
+            ps.feedback + pebble_spec.queries <= pebble_spec.budget
+        )
+        quiet = {"disagreement": jnp.float32(0.0), "ties": jnp.float32(0.0)}
+        ps, qmetrics = jax.lax.cond(
+            due,
+            lambda p: pebble_lib.query(pebble_spec, p, k_query, state.low_buffer, inputs),
+            lambda p: (p, quiet),
+            ps,
+        )
+
+        def update(p, k):
+            return pebble_lib.update(
+                pebble_spec, p, k, config.reward_batch_size, inputs, state.hparams.reward_lr
+            )
+
+        def updates(p):
+            return jax.lax.scan(update, p, jax.random.split(k_update, reward_steps))
+
+        nothing = {"loss": jnp.zeros(reward_steps), "accuracy": jnp.zeros(reward_steps)}
+        ps, umetrics = jax.lax.cond(ps.labels.size > 0, updates, lambda p: (p, nothing), ps)
+        metrics = {**qmetrics, **jax.tree.map(jnp.mean, umetrics), "feedback": ps.feedback}
+        return state.replace(pebble=ps), {f"pebble/{m}": v for m, v in metrics.items()}
 
     def _update_normalizers(state: TrainState, ep: hierarchy.Episode) -> TrainState:
         if learns_low:
@@ -278,6 +349,8 @@ def make_train(config: TrainConfig) -> Trainer:
         # so learned rewards are computed for `batch` alone.
         if config.discriminator:  # DAC: the discriminator's reward for every sampled transition
             batch = batch.replace(reward=_disc_reward(state, batch))
+        if config.pebble:
+            batch = batch.replace(reward=_pebble_reward(state, batch))
         if learner is not None and high_spec is None:  # RFLAT: the flat agent's reward is learned
             k_batch, k_rel = jax.random.split(k_batch)
             batch = batch.replace(reward=learner.relabel(state.reward, state.low, batch, k_rel))
@@ -363,6 +436,9 @@ def make_train(config: TrainConfig) -> Trainer:
             state, reward_metrics = jax.lax.scan(
                 disc_step, state, jax.random.split(k_disc, reward_steps)
             )
+        if config.pebble:
+            k_grad, k_pebble = jax.random.split(k_grad)
+            state, reward_metrics = pebble_step(state, k_pebble)
         if learner is not None:  # reward learning first, then policy learning (Algorithm 1)
             k_grad, k_reward = jax.random.split(k_grad)
             state, reward_metrics = jax.lax.scan(

@@ -238,7 +238,7 @@ def test_raps_end_to_end_only_the_high_level_learns():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("task", ["maze", "pick_place", "push", "hollow", "kitchen"])
-@pytest.mark.parametrize("variant", ["hac", "dac", "sac_dense", "raps"])
+@pytest.mark.parametrize("variant", ["hac", "dac", "sac_dense", "raps", "pebble_dense"])
 def test_every_baseline_on_every_task(task, variant):
     trainer = pj.make_train(tiny(task, variant))
     state = jax.jit(trainer.init)(jax.random.PRNGKey(0), pj.default_hparams(task, variant))

@@ -165,11 +165,10 @@ def _cmd_demo(args) -> int:
 
 
 def _cmd_bench(args) -> int:
-    from experiments import bench_envs, bench_train
+    import importlib
 
-    if args.what == "train":
-        return bench_train.main(args.rest)
-    return bench_envs.main(args.rest)
+    module = importlib.import_module(f"experiments.bench_{args.what}")
+    return module.main(args.rest)
 
 
 def _add_run_options(p: argparse.ArgumentParser) -> None:
@@ -259,8 +258,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="runs/demo")
     p.set_defaults(fn=_cmd_demo)
 
-    p = sub.add_parser("bench", help="benchmarks: `bench envs ...` or `bench train ...`")
-    p.add_argument("what", choices=["envs", "train"])
+    p = sub.add_parser("bench", help="benchmarks: `bench envs|train|fusion ...`")
+    p.add_argument("what", choices=["envs", "train", "fusion"])
     p.add_argument("rest", nargs=argparse.REMAINDER)
     p.set_defaults(fn=_cmd_bench)
 

@@ -2,9 +2,10 @@
 # One GPU measurement per call (device tool): installs the carried wheels, then runs
 #   envs  -> experiments/bench_envs.py over every task and batch 1 ... 16384
 #   train -> experiments/bench_train.py (SAC updates vs seeds and precision, training steps)
+#   fusion -> experiments/bench_fusion.py (Python host loop vs the fused scan, same config)
 #   evidence -> piper-jax sweep of PIPER and HIER on maze (paper preset, 5 seeds), the two in
 #               parallel (two processes), bringing back metrics, configs and the plot (not checkpoints)
-# Usage on the device machine: bash experiments/gpu_bench.sh envs|train|evidence [extra args]
+# Usage on the device machine: bash experiments/gpu_bench.sh envs|train|fusion|evidence [extra args]
 set -uo pipefail
 what=${1:-envs}; shift || true
 if [ -z "${SKIP_WHEELS:-}" ]; then  # SKIP_WHEELS=1: a machine that has mujoco already
@@ -17,6 +18,7 @@ mkdir -p "$out"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$out/gpu.txt"
 case "$what" in
   envs) python3 -m experiments.bench_envs --out "$out/bench_envs_gpu.json" "$@" 2>&1 | tee "$out/bench_envs_gpu.log" ;;
+  fusion) python3 -m experiments.bench_fusion --out "$out/bench_fusion_gpu.json" "$@" 2>&1 | tee "$out/bench_fusion_gpu.log" ;;
   train) python3 -m experiments.bench_train --out "$out/bench_train_gpu.json" "$@" 2>&1 | tee "$out/bench_train_gpu.log" ;;
   evidence)
     # PIPER and HIER side by side on one card (two processes, so both get curves even if the

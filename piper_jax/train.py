@@ -50,6 +50,20 @@ class TrainState:
 
 
 @dataclasses.dataclass(frozen=True)
+class TrainerParts:
+    """The pieces one training step is made of, for drivers other than the fused scan (the
+    host-loop benchmark): insert episodes, one reward-model step (PIPER variants and RFLAT),
+    one gradient step of both levels, the target update; and how many steps of each."""
+
+    insert: Callable[[TrainState, hierarchy.Episode], TrainState]
+    reward_step: Callable[[TrainState, jax.Array], tuple[TrainState, dict]] | None
+    grad_step: Callable[[TrainState, jax.Array], tuple[TrainState, dict]]
+    polyak: Callable[[TrainState], TrainState]
+    grad_steps: int
+    reward_steps: int
+
+
+@dataclasses.dataclass(frozen=True)
 class Trainer:
     """The pure functions of one configuration, plus the numbers they imply."""
 
@@ -62,6 +76,7 @@ class Trainer:
     train: Callable[[jax.Array, HParams], tuple[TrainState, dict]]
     evaluate: Callable[[TrainState, jax.Array], jax.Array]
     episode: Callable[..., hierarchy.Episode]  # (state, key, deterministic, record_physics)
+    parts: TrainerParts
     num_chunks: int
     env_steps_per_chunk: int
 
@@ -418,10 +433,8 @@ def make_train(config: TrainConfig) -> Trainer:
         high = sac.polyak_update(state.high, p) if high_spec is not None else None
         return state.replace(low=low, high=high)
 
-    def train_step(state: TrainState, _) -> tuple[TrainState, dict]:
-        key, k_roll, k_grad = jax.random.split(state.key, 3)
-        random_actions = state.step * n_envs < config.warmup_episodes
-        ep = _rollout(state, k_roll, random_actions, False, n_envs)
+    def insert(state: TrainState, ep: hierarchy.Episode) -> TrainState:
+        """Normaliser statistics and buffers updated with a batch of episodes `[num_envs]`."""
         state = _update_normalizers(state, ep)
         if learns_low:
             low_buffer = buffers.add(state.low_buffer, hierarchy.low_record(ep))
@@ -430,6 +443,13 @@ def make_train(config: TrainConfig) -> Trainer:
             state = state.replace(
                 high_buffer=buffers.add(state.high_buffer, hierarchy.high_record(ep, k))
             )
+        return state
+
+    def train_step(state: TrainState, _) -> tuple[TrainState, dict]:
+        key, k_roll, k_grad = jax.random.split(state.key, 3)
+        random_actions = state.step * n_envs < config.warmup_episodes
+        ep = _rollout(state, k_roll, random_actions, False, n_envs)
+        state = insert(state, ep)
         reward_metrics = {}
         if config.discriminator:
             k_grad, k_disc = jax.random.split(k_grad)
@@ -487,6 +507,14 @@ def make_train(config: TrainConfig) -> Trainer:
         train=train,
         evaluate=evaluate,
         episode=episode,
+        parts=TrainerParts(
+            insert=insert,
+            reward_step=reward_step if learner is not None else None,
+            grad_step=grad_step,
+            polyak=_polyak,
+            grad_steps=grad_steps,
+            reward_steps=reward_steps,
+        ),
         num_chunks=num_chunks,
         env_steps_per_chunk=config.steps_per_chunk * steps_per_train_step,
     )

@@ -79,7 +79,8 @@ class Env:
         """Stores the CPU model and its MJX copy; call at the end of a subclass `__init__`."""
         mj_model.opt.timestep = self.config.physics_dt
         self.mj_model = mj_model
-        self.mjx_model = mjx.put_model(mj_model)
+        # on this process's first device: in a multi-host run the global device 0 is not ours
+        self.mjx_model = mjx.put_model(mj_model, device=jax.local_devices()[0])
 
     # ----- attributes of the contract -------------------------------------------------------
     @property

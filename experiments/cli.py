@@ -108,7 +108,7 @@ def _fill_defaults(args):
 def _cmd_resume(args) -> int:
     from experiments import train_run
 
-    return train_run.resume(args.run)
+    return train_run.resume(args.run, args)
 
 
 def _cmd_sweep(args) -> int:
@@ -197,6 +197,12 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
         metavar="KEY=VALUE",
         help="a TrainConfig or HParams field, e.g. --set actor_lr=3e-4",
     )
+    p.add_argument(
+        "--devices",
+        type=_positive_int,
+        default=None,
+        help="local devices to shard the seeds over (default: all visible)",
+    )
     p.add_argument("--overwrite", action="store_true", help="replace an existing --out")
     p.add_argument(
         "--tensorboard",
@@ -226,6 +232,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("resume", help="continue a run from its last checkpoint")
     p.add_argument("--run", required=True)
+    p.add_argument("--devices", type=_positive_int, default=None, help="as for train")
     p.set_defaults(fn=_cmd_resume)
 
     p = sub.add_parser("eval", help="evaluate the last checkpoint of a run")
@@ -287,6 +294,9 @@ def main(argv: list[str] | None = None) -> int:
     from envs_mjx import _jax_setup
 
     _jax_setup.configure()
+    from experiments import distributed
+
+    distributed.initialize_from_env()  # before anything touches a device
     try:
         return args.fn(args)
     except UsageError as err:

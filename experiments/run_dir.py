@@ -15,6 +15,7 @@ from typing import Any
 
 import jax
 import orbax.checkpoint as ocp
+from flax import serialization
 
 import piper_jax as pj
 from experiments.errors import UsageError
@@ -89,31 +90,63 @@ def truncate_metrics(run: str, max_env_steps: int) -> None:
 
 
 class Checkpoints:
-    """Orbax checkpoints of the vmapped training state, indexed by finished chunks."""
+    """Checkpoints of the vmapped training state, indexed by finished chunks.
+
+    Orbax by default. In a multi-process run each host writes its own members as one msgpack
+    file per checkpoint instead (orbax coordinates every save across processes and writes
+    host-local arrays from process 0 only, which is wrong for per-host directories); a directory
+    holding msgpack checkpoints is read as such by any later single-process command.
+    """
 
     def __init__(self, run: str, max_to_keep: int = 2):
         self.path = os.path.abspath(os.path.join(run, CHECKPOINTS))
-        self.manager = ocp.CheckpointManager(
-            self.path, options=ocp.CheckpointManagerOptions(max_to_keep=max_to_keep)
-        )
+        self.max_to_keep = max_to_keep
+        self.msgpack = jax.process_count() > 1 or bool(self._msgpack_chunks())
+        self.manager = None
+        if not self.msgpack:
+            self.manager = ocp.CheckpointManager(
+                self.path, options=ocp.CheckpointManagerOptions(max_to_keep=max_to_keep)
+            )
+
+    def _msgpack_chunks(self) -> list[int]:
+        if not os.path.isdir(self.path):
+            return []
+        names = os.listdir(self.path)
+        return sorted(int(n[: -len(".msgpack")]) for n in names if n.endswith(".msgpack"))
 
     def latest(self) -> int | None:
+        if self.msgpack:
+            chunks = self._msgpack_chunks()
+            return chunks[-1] if chunks else None
         return self.manager.latest_step()
 
     def save(self, chunk: int, state: Any) -> None:
+        if self.msgpack:
+            os.makedirs(self.path, exist_ok=True)
+            final = os.path.join(self.path, f"{chunk}.msgpack")
+            with open(final + ".tmp", "wb") as f:
+                f.write(serialization.to_bytes(jax.device_get(state)))
+            os.replace(final + ".tmp", final)  # whole files only, as orbax's rename
+            for old in self._msgpack_chunks()[: -self.max_to_keep]:
+                os.remove(os.path.join(self.path, f"{old}.msgpack"))
+            return
         self.manager.save(chunk, args=ocp.args.StandardSave(state), force=True)
         self.manager.wait_until_finished()
 
     def restore(self, chunk: int, like: Any) -> Any:
         """The state saved at `chunk`, with the structure and shapes of `like`."""
-        abstract = jax.eval_shape(lambda: like)
         try:
+            if self.msgpack:
+                with open(os.path.join(self.path, f"{chunk}.msgpack"), "rb") as f:
+                    return serialization.from_bytes(like, f.read())
+            abstract = jax.eval_shape(lambda: like)
             return self.manager.restore(chunk, args=ocp.args.StandardRestore(abstract))
-        except Exception as err:  # orbax raises many types for unreadable data
+        except Exception as err:  # orbax and msgpack raise many types for unreadable data
             raise UsageError(
                 f"checkpoint {chunk} in {self.path} is unreadable or corrupt: "
-                f"{type(err).__name__}: {str(err).splitlines()[0][:200]}"
+                f"{type(err).__name__}: {str(err).splitlines()[0][:200] if str(err) else ''}"
             ) from None
 
     def close(self) -> None:
-        self.manager.close()
+        if self.manager is not None:
+            self.manager.close()

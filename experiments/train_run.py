@@ -22,9 +22,10 @@ import jax.numpy as jnp
 import numpy as np
 
 import piper_jax as pj
-from experiments import plots, run_dir
+from experiments import distributed, plots, run_dir
 from experiments.errors import UsageError
 from experiments.run_dir import Checkpoints
+from piper_jax import sharding
 
 HPARAM_FIELDS = tuple(f.name for f in dataclasses.fields(pj.HParams))
 CONFIG_FIELDS = tuple(f.name for f in dataclasses.fields(pj.TrainConfig))
@@ -113,14 +114,42 @@ class Run:
     hparams: pj.HParams
     checkpoint_every: int  # chunks between checkpoints
     tensorboard: bool = False  # also write TensorBoard event files under out/tensorboard/
+    devices: int = 1  # local devices the members are sharded over
 
     @property
     def seeds(self) -> list[int]:
         return [seed for _, seed in self.members]
 
+    @property
+    def mesh(self):
+        """The member mesh over the first `devices` local devices (None for one device)."""
+        if self.devices <= 1:
+            return None
+        return sharding.member_mesh(jax.local_devices()[: self.devices])
+
+    @property
+    def padded(self) -> int:
+        """Members after padding to a multiple of the device count."""
+        return sharding.padded_count(len(self.members), self.devices)
+
     def init_state(self) -> pj.TrainState:
+        """The members' initial state (on one device; see `place`)."""
         keys = jnp.stack([jax.random.PRNGKey(s) for s in self.seeds])
         return jax.jit(jax.vmap(self.trainer.init))(keys, self.hparams)
+
+    def place(self, state: pj.TrainState) -> pj.TrainState:
+        """`state` padded and split over the mesh (unchanged on one device)."""
+        if self.mesh is None:
+            return state
+        return sharding.place(sharding.pad(state, self.padded), self.mesh)
+
+    def for_checkpoint(self, state: pj.TrainState) -> pj.TrainState:
+        """The real members of `state`, on the host when sharded (so that a run can resume on
+        any number of devices) or when several processes run (orbax saves host-local arrays
+        only as NumPy ones)."""
+        if self.mesh is None and jax.process_count() == 1:
+            return state
+        return jax.device_get(sharding.unpad(state, len(self.members)))
 
 
 def _hparams(cfg: pj.TrainConfig, changes: dict, members: list[tuple[str, int]]) -> pj.HParams:
@@ -146,18 +175,23 @@ def run(args) -> int:
         raise UsageError(f"--seeds has duplicates: {args.seeds}")
     variants = list(getattr(args, "variants", None) or [args.variant])
     cfg, hp_changes = build_config(args)
-    prepare_out_dir(args.out, args.overwrite)
-    trainer = pj.make_train(cfg)
     seeds = list(args.seeds)
     members = [(v, s) for v in variants for s in seeds]
+    host = distributed.host()
+    members, out = host.share(members, args.out)
+    devices = distributed.device_count(getattr(args, "devices", None), len(members))
+    prepare_out_dir(out, args.overwrite)
+    trainer = pj.make_train(cfg)
     hp = _hparams(cfg, hp_changes, members)
     device = jax.devices()[0]
     record = {
         "config": run_dir.config_to_json(cfg),
         "hparam_changes": hp_changes,
         "hparams": {k: float(v[0]) for k, v in dataclasses.asdict(hp).items()},
-        "seeds": seeds,
+        "seeds": sorted({seed for _, seed in members}),
         "members": members,
+        "devices": devices,
+        "host": {"index": host.index, "count": host.count},
         "preset": args.preset,
         "checkpoint_every": getattr(args, "checkpoint_every", None),
         "tensorboard": bool(getattr(args, "tensorboard", False)),
@@ -167,7 +201,7 @@ def run(args) -> int:
         "device": getattr(device, "device_kind", device.platform),
         "backend": jax.default_backend(),
     }
-    run_dir.write_config(args.out, record)
+    run_dir.write_config(out, record)
     if args.preset == "quick":
         print(
             f"quick preset: small networks {cfg.hidden}, batch {cfg.low_batch_size}, "
@@ -175,18 +209,20 @@ def run(args) -> int:
             f"{dict(cfg.env_overrides)} (the paper: 3 x 512, batch 1024; use --preset paper)"
         )
     r = Run(
-        args.out,
+        out,
         trainer,
         members,
         hp,
         _checkpoint_chunks(trainer, record["checkpoint_every"]),
         record["tensorboard"],
+        devices,
     )
-    return loop(r, r.init_state(), start_chunk=0)
+    return loop(r, r.place(r.init_state()), start_chunk=0)
 
 
 def resume(out: str, args=None) -> int:
     """`piper-jax resume --run DIR`: continues from the last checkpoint, same config."""
+    out = distributed.host().run_dir(out)
     record = run_dir.read_config(out)
     cfg = run_dir.config_from_json(record["config"])
     if args is not None and _gave_run_options(args):
@@ -212,6 +248,7 @@ def resume(out: str, args=None) -> int:
         _hparams(cfg, record.get("hparam_changes", {}), members),
         _checkpoint_chunks(trainer, record.get("checkpoint_every")),
         record.get("tensorboard", False),
+        distributed.device_count(getattr(args, "devices", None), len(members)),
     )
     ckpt = Checkpoints(out)
     chunk = ckpt.latest()
@@ -225,7 +262,7 @@ def resume(out: str, args=None) -> int:
         return 0
     run_dir.truncate_metrics(out, chunk * trainer.env_steps_per_chunk)
     print(f"resuming {out} from chunk {chunk}/{trainer.num_chunks}", flush=True)
-    return loop(r, state, start_chunk=chunk)
+    return loop(r, r.place(state), start_chunk=chunk)
 
 
 def _tensorboard_writers(r: Run) -> list:
@@ -244,14 +281,22 @@ def _gave_run_options(args) -> bool:
 def loop(r: Run, state: pj.TrainState, start_chunk: int) -> int:
     """Runs the chunks from `start_chunk` on, logging and checkpointing; SIGINT saves, exits 0."""
     trainer, cfg = r.trainer, r.trainer.config
+    where = f"{r.devices} devices ({jax.local_devices()[0].device_kind})"
+    if r.devices == 1:
+        where = str(jax.local_devices()[0])
+    padding = f", padded to {r.padded}" if r.padded != len(r.members) else ""
     print(
-        f"train {cfg.task}: {len(r.members)} runs (variant, seed) {r.members}, "
+        f"train {cfg.task}: {len(r.members)} runs (variant, seed) {r.members}{padding}, "
         f"{trainer.num_chunks} chunks of "
-        f"{trainer.env_steps_per_chunk} env steps per seed, on {jax.devices()[0]}",
+        f"{trainer.env_steps_per_chunk} env steps per seed, on {where}",
         flush=True,
     )
     t0 = time.perf_counter()
-    compiled = jax.jit(jax.vmap(trainer.run_chunk)).lower(state).compile()
+    mesh = r.mesh
+    chunk_fn = (
+        jax.vmap(trainer.run_chunk) if mesh is None else sharding.sharded(trainer.run_chunk, mesh)
+    )
+    compiled = jax.jit(chunk_fn).lower(state).compile()
     print(f"compiled in {time.perf_counter() - t0:.1f}s", flush=True)
     ckpt = Checkpoints(r.out)
     writers = _tensorboard_writers(r) if r.tensorboard else None
@@ -280,7 +325,7 @@ def loop(r: Run, state: pj.TrainState, start_chunk: int) -> int:
                     scalars = {k: v for k, v in row.items() if isinstance(v, float)}
                     writer.scalars(scalars, row["env_steps"])
             if chunk % r.checkpoint_every == 0 or chunk == trainer.num_chunks:
-                ckpt.save(chunk, state)
+                ckpt.save(chunk, r.for_checkpoint(state))
             done = chunk - start_chunk
             eta = elapsed / done * (trainer.num_chunks - chunk)
             succ = " ".join(f"{row['success']:.2f}" for row in rows)
@@ -291,7 +336,7 @@ def loop(r: Run, state: pj.TrainState, start_chunk: int) -> int:
             )
     except KeyboardInterrupt:
         if ckpt.latest() != chunk:
-            ckpt.save(chunk, state)
+            ckpt.save(chunk, r.for_checkpoint(state))
         ckpt.close()
         print(f"interrupted: saved chunk {chunk}; continue with: piper-jax resume --run {r.out}")
         return 0
@@ -314,7 +359,7 @@ def _nonfinite_members(state: pj.TrainState, rows: list[dict], members: list) ->
     def all_finite(tree):
         return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(tree)]))
 
-    finite = np.asarray(jax.vmap(all_finite)(params))
+    finite = np.asarray(jax.vmap(all_finite)(params))[: len(members)]  # padding dropped
     bad |= {tuple(m) for m, ok in zip(members, finite, strict=True) if not ok}
     return sorted(bad)
 

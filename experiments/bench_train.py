@@ -2,8 +2,9 @@
 
 1. SAC updates: one level's `sac.update` (actor + twin critics, the paper's 3 x 512, batch 1024) in
    a jitted scan, vmapped over 1, 8, 64 seeds, at matmul precision "highest" (true float32) and
-   "default" (TF32 on Hopper). FLOPs per update are XLA's count of the compiled program; the
-   card's matmul rate is measured in the same run (an 8192^3 product, bf16 and f32).
+   "default" (TF32 on Hopper), and "bf16" (bfloat16 compute, float32 parameters). FLOPs per
+   update are XLA's count of the compiled program; the card's matmul rate is measured in the
+   same run (an 8192^3 product, bf16 and f32).
 2. Training steps: `run_chunk` of the paper's maze configuration (HIER), vmapped over seeds:
    env steps/s per seed and summed over seeds, compile time apart.
 
@@ -77,6 +78,7 @@ def bench_updates(
         norm_eps=0.01,
         norm_clip=5.0,
         obs_clip=200.0,
+        dtype="bfloat16" if precision == "bf16" else "float32",
     )
     hp = pj.default_hparams("maze")
 
@@ -98,7 +100,7 @@ def bench_updates(
         return jax.lax.scan(body, state, jax.random.split(key, updates))[1]
 
     keys = jax.random.split(jax.random.PRNGKey(0), seeds)
-    with jax.default_matmul_precision(precision):
+    with jax.default_matmul_precision("default" if precision == "bf16" else precision):
         compile_s, best, _ = _timed(jax.vmap(run), keys)
         flops = _single_update_flops(spec, hp, batch)
     rate = seeds * updates / best
@@ -134,21 +136,25 @@ def bench_training(
     seeds: int, precision: str, chunk_steps: int = 4, variant: str = "piper", **changes
 ) -> dict:
     """Env steps/s of the paper's maze training step (PIPER by default), vmapped over `seeds`."""
+    if precision == "bf16":
+        changes = {**changes, "compute_dtype": "bfloat16"}
+    else:
+        changes = {**changes, "matmul_precision": precision}
     cfg = pj.task_config(
         "maze", variant, steps_per_chunk=chunk_steps, total_env_steps=10**6, **changes
     )
     trainer = pj.make_train(cfg)
     hp = pj.stack_hparams([pj.default_hparams("maze", variant)] * seeds)
     keys = jax.random.split(jax.random.PRNGKey(0), seeds)
-    with jax.default_matmul_precision(precision):
-        state = jax.jit(jax.vmap(trainer.init))(keys, hp)
-        t0 = time.perf_counter()
-        compiled = jax.jit(jax.vmap(trainer.run_chunk)).lower(state).compile()
-        compile_s = time.perf_counter() - t0
-        state, _ = jax.block_until_ready(compiled(state))
-        t0 = time.perf_counter()
-        state, _ = jax.block_until_ready(compiled(state))
-        run_s = time.perf_counter() - t0
+    # the config carries the precision into every traced function
+    state = jax.jit(jax.vmap(trainer.init))(keys, hp)
+    t0 = time.perf_counter()
+    compiled = jax.jit(jax.vmap(trainer.run_chunk)).lower(state).compile()
+    compile_s = time.perf_counter() - t0
+    state, _ = jax.block_until_ready(compiled(state))
+    t0 = time.perf_counter()
+    state, _ = jax.block_until_ready(compiled(state))
+    run_s = time.perf_counter() - t0
     per_seed = trainer.env_steps_per_chunk / run_s
     return {
         "bench": "train_step",
@@ -169,7 +175,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="bench_train", description=__doc__)
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 8, 64])
     parser.add_argument("--train-seeds", type=int, nargs="+", default=[1, 8, 64])
-    parser.add_argument("--precisions", nargs="+", default=["highest", "default"])
+    parser.add_argument("--precisions", nargs="+", default=["highest", "default", "bf16"])
     parser.add_argument("--variants", nargs="+", default=["piper", "hier"])
     parser.add_argument("--num-envs", type=int, default=1, help="envs per seed in training")
     parser.add_argument("--hidden", type=int, nargs="+", default=[512, 512, 512])

@@ -144,6 +144,12 @@ def _cmd_plot(args) -> int:
     return 0
 
 
+def _cmd_report(args) -> int:
+    from experiments import report
+
+    return report.run(args.runs, args.out)
+
+
 def _cmd_export(args) -> int:
     from experiments import evaluate_run
 
@@ -246,6 +252,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--title", default=None)
     p.set_defaults(fn=_cmd_plot)
 
+    p = sub.add_parser(
+        "report", help="collect sweeps: metrics, a plot per task and a table of final success"
+    )
+    p.add_argument("runs", nargs="+")
+    p.add_argument("--out", required=True)
+    p.set_defaults(fn=_cmd_report)
+
     p = sub.add_parser("render", help="render one evaluation episode of a run (gif or mp4)")
     p.add_argument("--run", required=True)
     p.add_argument("--out", required=True)
@@ -265,8 +278,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="runs/demo")
     p.set_defaults(fn=_cmd_demo)
 
-    p = sub.add_parser("bench", help="benchmarks: `bench envs|train|fusion ...`")
-    p.add_argument("what", choices=["envs", "train", "fusion"])
+    p = sub.add_parser("bench", help="benchmarks: `bench envs|train|fusion|memory ...`")
+    p.add_argument("what", choices=["envs", "train", "fusion", "memory"])
     p.add_argument("rest", nargs=argparse.REMAINDER)
     p.set_defaults(fn=_cmd_bench)
 

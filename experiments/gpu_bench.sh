@@ -3,9 +3,10 @@
 #   envs  -> experiments/bench_envs.py over every task and batch 1 ... 16384
 #   train -> experiments/bench_train.py (SAC updates vs seeds and precision, training steps)
 #   fusion -> experiments/bench_fusion.py (Python host loop vs the fused scan, same config)
+#   reproduce TASK "VARIANTS" -> piper-jax sweep at the paper's preset, then piper-jax report
 #   evidence -> piper-jax sweep of PIPER and HIER on maze (paper preset, 5 seeds), the two in
 #               parallel (two processes), bringing back metrics, configs and the plot (not checkpoints)
-# Usage on the device machine: bash experiments/gpu_bench.sh envs|train|fusion|evidence [extra args]
+# Usage on the device machine: bash experiments/gpu_bench.sh envs|train|fusion|evidence|reproduce [extra args]
 set -uo pipefail
 what=${1:-envs}; shift || true
 if [ -z "${SKIP_WHEELS:-}" ]; then  # SKIP_WHEELS=1: a machine that has mujoco already
@@ -35,6 +36,15 @@ case "$what" in
     done
     python3 -m experiments plot /tmp/evidence_piper /tmp/evidence_hier --out "$out/maze_success.png" \
       --title "maze, PIPER vs HIER ($(nvidia-smi --query-gpu=name --format=csv,noheader | head -1))"
+    ;;
+  reproduce)
+    # bash experiments/gpu_bench.sh reproduce TASK "VARIANT ..." [sweep options]: the paper's
+    # preset, seeds 0-4, all variants in one process; what finished comes back as metrics.
+    task=$1; variants=$2; shift 2
+    timeout "${REPRODUCE_TIMEOUT:-540}" python3 -m experiments sweep --tasks "$task" \
+      --variants $variants --seeds 0 1 2 3 4 --preset paper --eval-episodes 50 \
+      --checkpoint-every 1000000000 --out /tmp/reproduce "$@" 2>&1 | tee "$out/reproduce_$task.log"
+    python3 -m experiments report /tmp/reproduce --out "$out/results"
     ;;
   *) echo "unknown measurement $what" >&2; exit 2 ;;
 esac

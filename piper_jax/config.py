@@ -109,6 +109,9 @@ class TrainConfig:
     pebble_feedback: int = 1000  # total label budget
     pebble_query_every: int = 1  # training steps between feedback sessions
     pebble_unsup_steps: int = 0  # training steps of unsupervised (state-entropy) pre-training
+    # numerics: the networks' compute type and XLA's matmul precision for float32 products
+    compute_dtype: str = "float32"  # or "bfloat16" (parameters and optimiser stay float32)
+    matmul_precision: str = "default"  # "default" (TF32 on Hopper), "high" or "highest"
     # evaluation
     eval_episodes: int = 10  # per seed, deterministic policies, fresh episodes
 
@@ -185,6 +188,15 @@ class TrainConfig:
             raise ValueError(f"reward_at: expected 'current' or 'next', got {self.reward_at!r}")
         if self.segment_length < 0:
             raise ValueError(f"segment_length: expected >= 0, got {self.segment_length!r}")
+        if self.compute_dtype not in ("float32", "bfloat16"):
+            raise ValueError(
+                f"compute_dtype: expected 'float32' or 'bfloat16', got {self.compute_dtype!r}"
+            )
+        if self.matmul_precision not in ("default", "high", "highest"):
+            raise ValueError(
+                "matmul_precision: expected 'default', 'high' or 'highest', got "
+                f"{self.matmul_precision!r}"
+            )
         if self.polyak_every not in ("step", "grad"):
             raise ValueError(f"polyak_every: expected 'step' or 'grad', got {self.polyak_every!r}")
         if not 0.0 < self.gamma < 1.0:

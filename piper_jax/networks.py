@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import flax.linen as nn
 import jax
@@ -16,18 +17,23 @@ ACTIVATIONS: dict[str, Callable[[jax.Array], jax.Array]] = {
 
 
 class MLP(nn.Module):
-    """Dense layers with an activation between them; no activation after the last."""
+    """Dense layers with an activation between them; no activation after the last.
+
+    `dtype` is the compute type (bfloat16 for mixed precision); parameters stay float32 and the
+    output is returned as float32.
+    """
 
     hidden: Sequence[int]
     out: int
     activation: str = "relu"
+    dtype: Any = jnp.float32
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:
         act = ACTIVATIONS[self.activation]
         for width in self.hidden:
-            x = act(nn.Dense(width)(x))
-        return nn.Dense(self.out)(x)
+            x = act(nn.Dense(width, dtype=self.dtype)(x))
+        return nn.Dense(self.out, dtype=self.dtype)(x).astype(jnp.float32)
 
 
 class Actor(nn.Module):
@@ -38,10 +44,11 @@ class Actor(nn.Module):
     activation: str = "relu"
     log_std_min: float = -20.0
     log_std_max: float = 2.0
+    dtype: Any = jnp.float32
 
     @nn.compact
     def __call__(self, x: jax.Array) -> tuple[jax.Array, jax.Array]:
-        out = MLP(self.hidden, 2 * self.action_size, self.activation)(x)
+        out = MLP(self.hidden, 2 * self.action_size, self.activation, self.dtype)(x)
         mean, log_std = jnp.split(out, 2, axis=-1)
         return mean, jnp.clip(log_std, self.log_std_min, self.log_std_max)
 
@@ -51,12 +58,13 @@ class TwinCritic(nn.Module):
 
     hidden: Sequence[int]
     activation: str = "relu"
+    dtype: Any = jnp.float32
 
     @nn.compact
     def __call__(self, x: jax.Array, action: jax.Array) -> jax.Array:
         xa = jnp.concatenate([x, action], axis=-1)
-        q1 = MLP(self.hidden, 1, self.activation)(xa)
-        q2 = MLP(self.hidden, 1, self.activation)(xa)
+        q1 = MLP(self.hidden, 1, self.activation, self.dtype)(xa)
+        q2 = MLP(self.hidden, 1, self.activation, self.dtype)(xa)
         return jnp.concatenate([q1, q2], axis=-1)
 
 
@@ -65,10 +73,11 @@ class RewardModel(nn.Module):
 
     hidden: Sequence[int]
     activation: str = "tanh"
+    dtype: Any = jnp.float32
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:
-        return jnp.tanh(MLP(self.hidden, 1, self.activation)(x))[..., 0]
+        return jnp.tanh(MLP(self.hidden, 1, self.activation, self.dtype)(x))[..., 0]
 
 
 def sample_tanh_gaussian(

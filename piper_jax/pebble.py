@@ -81,10 +81,11 @@ class PebbleSpec:
     queries: int = 20
     candidates: int = 10  # candidate pairs per query, for disagreement selection
     budget: int = 1000
+    dtype: str = "float32"
 
     @property
     def net(self) -> RewardModel:
-        return RewardModel(self.hidden, self.activation)
+        return RewardModel(self.hidden, self.activation, jnp.dtype(self.dtype))
 
 
 def init(spec: PebbleSpec, key: jax.Array, example: LabelledPair) -> PebbleState:

@@ -69,10 +69,11 @@ class RewardSpec:
     hidden: tuple[int, ...]
     activation: str
     in_size: int  # preprocessed [obs, goal] + action
+    dtype: str = "float32"
 
     @property
     def net(self) -> RewardModel:
-        return RewardModel(self.hidden, self.activation)
+        return RewardModel(self.hidden, self.activation, jnp.dtype(self.dtype))
 
 
 def init(spec: RewardSpec, key: jax.Array) -> RewardState:

@@ -51,6 +51,7 @@ def make_reward_learner(
         hidden=tuple(config.reward_hidden),
         activation=config.reward_activation,
         in_size=level_spec.in_size + level_spec.action_size,
+        dtype=config.compute_dtype,
     )
 
     def inputs_fn(normalizer):

@@ -64,16 +64,22 @@ class SACSpec:
     auto_entropy: bool = False
     log_std_min: float = -20.0
     log_std_max: float = 2.0
+    dtype: str = "float32"  # the networks' compute type ("bfloat16": mixed precision)
 
     @property
     def actor_net(self) -> Actor:
         return Actor(
-            self.hidden, self.action_size, self.activation, self.log_std_min, self.log_std_max
+            self.hidden,
+            self.action_size,
+            self.activation,
+            self.log_std_min,
+            self.log_std_max,
+            jnp.dtype(self.dtype),
         )
 
     @property
     def critic_net(self) -> TwinCritic:
-        return TwinCritic(self.hidden, self.activation)
+        return TwinCritic(self.hidden, self.activation, jnp.dtype(self.dtype))
 
     @property
     def in_size(self) -> int:

@@ -13,6 +13,7 @@ buffers, then `updates_per_episode * num_envs` gradient steps per level, then th
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Callable
 
@@ -96,6 +97,7 @@ def _level_specs(config: TrainConfig, env: envs_mjx.Env) -> tuple[sac.SACSpec, s
         auto_entropy=config.auto_entropy,
         log_std_min=config.log_std_min,
         log_std_max=config.log_std_max,
+        dtype=config.compute_dtype,
     )
     learned = config.learns_reward  # rewards in (-1, 1) from the tanh reward model
     scale = config.learned_q_clip_scale
@@ -160,6 +162,7 @@ def make_train(config: TrainConfig) -> Trainer:
         queries=config.pebble_queries,
         candidates=config.pebble_candidates,
         budget=config.pebble_feedback,
+        dtype=config.compute_dtype,
     )
 
     primitives = make_primitives(env) if config.primitives else None
@@ -497,27 +500,46 @@ def make_train(config: TrainConfig) -> Trainer:
         state = init(key, hparams)
         return jax.lax.scan(lambda s, _: run_chunk(s), state, None, length=num_chunks)
 
+    p = _with_precision(config.matmul_precision)
     return Trainer(
         config=config,
         env=env,
-        init=init,
-        run_chunk=run_chunk,
-        train_step=lambda state: train_step(state, None),
-        high_batch=high_batch if high_spec is not None else None,
-        train=train,
-        evaluate=evaluate,
-        episode=episode,
+        init=p(init),
+        run_chunk=p(run_chunk),
+        train_step=p(lambda state: train_step(state, None)),
+        high_batch=p(high_batch) if high_spec is not None else None,
+        train=p(train),
+        evaluate=p(evaluate),
+        episode=p(episode),
         parts=TrainerParts(
-            insert=insert,
-            reward_step=reward_step if learner is not None else None,
-            grad_step=grad_step,
-            polyak=_polyak,
+            insert=p(insert),
+            reward_step=p(reward_step) if learner is not None else None,
+            grad_step=p(grad_step),
+            polyak=p(_polyak),
             grad_steps=grad_steps,
             reward_steps=reward_steps,
         ),
         num_chunks=num_chunks,
         env_steps_per_chunk=config.steps_per_chunk * steps_per_train_step,
     )
+
+
+def _with_precision(precision: str) -> Callable[[Callable], Callable]:
+    """Wraps functions so that they trace under `jax.default_matmul_precision(precision)`
+    (whoever jits them, the products inside get that precision); "default" leaves them as is."""
+
+    def wrap(fn: Callable) -> Callable:
+        if precision == "default":
+            return fn
+
+        @functools.wraps(fn)
+        def wrapped(*args, **kwargs):
+            with jax.default_matmul_precision(precision):
+                return fn(*args, **kwargs)
+
+        return wrapped
+
+    return wrap
 
 
 def stack_hparams(hparams: list[HParams]) -> HParams:

@@ -245,3 +245,24 @@ def test_every_baseline_on_every_task(task, variant):
     state, metrics = jax.jit(trainer.run_chunk)(state)
     losses = [v for name, v in metrics.items() if name.endswith("critic_loss")]
     assert losses and all(np.isfinite(np.asarray(v)).all() for v in losses)
+
+
+def test_numerics_options_reach_the_products():
+    cfg = tiny(
+        "maze",
+        "piper",
+        env_overrides=MAZE_EASY,
+        compute_dtype="bfloat16",
+        matmul_precision="highest",
+    )
+    trainer = pj.make_train(cfg)
+    state = jax.jit(trainer.init)(jax.random.PRNGKey(0), pj.default_hparams("maze"))
+    jaxpr = str(jax.make_jaxpr(trainer.parts.grad_step)(state, jax.random.PRNGKey(1)))
+    assert "bf16" in jaxpr and "HIGHEST" in jaxpr
+    leaf = jax.tree.leaves(state.low.actor)[0]
+    assert leaf.dtype == jnp.float32  # parameters stay float32
+    state, metrics = jax.jit(trainer.run_chunk)(state)
+    assert np.isfinite(np.asarray(metrics["low/critic_loss"])).all()
+    assert np.isfinite(np.asarray(metrics["reward/loss"])).all()
+    with pytest.raises(ValueError, match="compute_dtype"):
+        pj.make_train(tiny("maze", "hier", compute_dtype="float16"))

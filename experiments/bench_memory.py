@@ -1,0 +1,106 @@
+"""Memory: bytes of the training state per seed (parameters, optimiser states, targets, reward
+model, buffers), per task and buffer size, and the seed count that fits a card.
+
+Sizes are exact: `jax.eval_shape` of `trainer.init`, nothing allocated. With `--measure` (on a
+GPU) it also runs one chunk for `--seeds` vmapped seeds and reads the device's peak bytes in use,
+which adds the working memory of the step (activations, sampled batches, the rollout) to the state.
+
+    python -m experiments.bench_memory --out experiments/results/bench_memory.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+
+import jax
+
+import piper_jax as pj
+
+COMPONENTS = ("low", "high", "reward", "pebble", "disc", "low_buffer", "high_buffer", "demo_buffer")
+CARDS_GB = {"H100 80GB": 80.0, "H200 141GB": 141.0}
+
+
+def _nbytes(tree) -> int:
+    return sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(tree))
+
+
+def state_bytes(task: str, variant: str, **changes) -> dict:
+    """Bytes per seed of each part of the training state."""
+    trainer = pj.make_train(pj.task_config(task, variant, **changes))
+    shape = jax.eval_shape(trainer.init, jax.random.PRNGKey(0), pj.default_hparams(task, variant))
+    parts = {c: _nbytes(getattr(shape, c)) for c in COMPONENTS if getattr(shape, c) is not None}
+    buffers = sum(v for k, v in parts.items() if k.endswith("buffer"))
+    total = _nbytes(shape)
+    return {
+        "task": task,
+        "variant": variant,
+        "changes": {k: v for k, v in changes.items()},
+        "parts_mb": {k: round(v / 1e6, 2) for k, v in parts.items()},
+        "networks_mb": round((total - buffers) / 1e6, 2),
+        "buffers_mb": round(buffers / 1e6, 2),
+        "total_mb_per_seed": round(total / 1e6, 2),
+        "seeds_fitting_state_only": {card: int(gb * 1e9 // total) for card, gb in CARDS_GB.items()},
+    }
+
+
+def measure_peak(task: str, variant: str, seeds: int, **changes) -> dict:
+    """Peak device bytes after init and one chunk of `seeds` vmapped seeds (GPU only)."""
+    trainer = pj.make_train(pj.task_config(task, variant, steps_per_chunk=1, **changes))
+    hp = pj.stack_hparams([pj.default_hparams(task, variant)] * seeds)
+    keys = jax.random.split(jax.random.PRNGKey(0), seeds)
+    state = jax.jit(jax.vmap(trainer.init))(keys, hp)
+    state, _ = jax.block_until_ready(jax.jit(jax.vmap(trainer.run_chunk))(state))
+    stats = jax.devices()[0].memory_stats() or {}
+    return {
+        "task": task,
+        "variant": variant,
+        "seeds": seeds,
+        "peak_gb": stats.get("peak_bytes_in_use", 0) / 1e9,
+        "state_gb": _nbytes(state) / 1e9,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="bench_memory", description=__doc__)
+    parser.add_argument(
+        "--tasks", nargs="+", default=["maze", "pick_place", "push", "hollow", "kitchen"]
+    )
+    parser.add_argument("--variant", default="piper")
+    parser.add_argument("--buffer-episodes", type=int, nargs="+", default=[0, 1000])
+    parser.add_argument("--measure", action="store_true", help="also measure peak (GPU)")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[1, 16, 64])
+    parser.add_argument("--out", default=None)
+    args = parser.parse_args(argv)
+    dev = jax.devices()[0]
+    meta = {
+        "date": datetime.date.today().isoformat(),
+        "device": getattr(dev, "device_kind", dev.platform),
+        "jax": jax.__version__,
+    }
+    rows = []
+    for task in args.tasks:
+        for episodes in args.buffer_episodes:
+            changes = {"buffer_episodes": episodes} if episodes else {}
+            row = state_bytes(task, args.variant, **changes)
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+        if args.measure:
+            for seeds in args.seeds:
+                row = measure_peak(task, args.variant, seeds)
+                rows.append(row)
+                print(json.dumps(row), flush=True)
+    if args.out:
+        os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+        with open(args.out, "w") as f:
+            json.dump({"meta": meta, "rows": rows}, f, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    from envs_mjx import _jax_setup
+
+    _jax_setup.configure()
+    raise SystemExit(main())

@@ -1,0 +1,112 @@
+"""`piper-jax report`: collect sweeps into `experiments/results/<task>/` with a plot per task and
+a table of final success (mean +/- std over seeds) per task and method.
+
+Only small files are copied (each run's `metrics.jsonl` and `config.json`, never checkpoints).
+The table also gives each run's wall time (its last metrics row) and the card it ran on.
+
+    piper-jax report runs/sweep_a runs/sweep_b --out experiments/results
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from collections import defaultdict
+
+import numpy as np
+
+from experiments import plots
+from experiments.errors import UsageError
+
+
+def find_runs(roots: list[str]) -> list[str]:
+    """Every run directory (one holding `metrics.jsonl` and `config.json`) under `roots`."""
+    found = []
+    for root in roots:
+        hits = [
+            d
+            for d, _, files in os.walk(root)
+            if "metrics.jsonl" in files and "config.json" in files
+        ]
+        if not hits:
+            raise UsageError(f"{root!r} holds no run directory (no metrics.jsonl)")
+        found.extend(sorted(hits))
+    return found
+
+
+def _record(run: str) -> dict:
+    with open(os.path.join(run, "config.json")) as f:
+        return json.load(f)
+
+
+def summarise(runs: list[str]) -> list[dict]:
+    """One row per (task, variant): seeds, final success mean/std, env steps, wall time, card."""
+    groups: dict[tuple[str, str], list[tuple[dict, dict]]] = defaultdict(list)
+    for run in runs:
+        record = _record(run)
+        task = record["config"]["task"]
+        last: dict[tuple[str, int], dict] = {}
+        for row in plots.read_metrics(run):
+            key = (row["variant"], row["seed"])
+            if key not in last or row["env_steps"] >= last[key]["env_steps"]:
+                last[key] = row
+        for (variant, _), row in last.items():
+            groups[(task, variant)].append((row, record))
+    table = []
+    for (task, variant), items in sorted(groups.items()):
+        success = np.array([row["success"] for row, _ in items])
+        table.append(
+            {
+                "task": task,
+                "variant": variant,
+                "seeds": len(items),
+                "final_success_mean": float(success.mean()),
+                "final_success_std": float(success.std()),
+                "env_steps": min(row["env_steps"] for row, _ in items),
+                "wall_time_s": max(row["wall_time_s"] for row, _ in items),
+                "card": sorted({record.get("device", "?") for _, record in items}),
+            }
+        )
+    return table
+
+
+def markdown(table: list[dict]) -> str:
+    lines = [
+        "| task | method | seeds | final success (mean +/- std) | env steps per seed | "
+        "wall time (s) | card |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in table:
+        lines.append(
+            f"| {r['task']} | {r['variant']} | {r['seeds']} | "
+            f"{r['final_success_mean']:.2f} +/- {r['final_success_std']:.2f} | "
+            f"{r['env_steps']:,} | {r['wall_time_s']:.0f} | {', '.join(r['card'])} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def run(roots: list[str], out: str) -> int:
+    """Copies the runs' small files into `out/<task>/`, plots each task, writes the summary."""
+    runs = find_runs(roots)
+    by_task: dict[str, list[str]] = defaultdict(list)
+    for run_dir in runs:
+        record = _record(run_dir)
+        task = record["config"]["task"]
+        name = "+".join(sorted({m[0] for m in record["members"]}))
+        host = record.get("host", {}).get("index")
+        dest = os.path.join(out, task, name if host is None else f"{name}-host{host}")
+        os.makedirs(dest, exist_ok=True)
+        for f in ("metrics.jsonl", "config.json"):
+            shutil.copy(os.path.join(run_dir, f), os.path.join(dest, f))
+        by_task[task].append(dest)
+    for task, dirs in sorted(by_task.items()):
+        plots.success_plot(dirs, os.path.join(out, task, "success.png"), title=task)
+    table = summarise([d for dirs in by_task.values() for d in dirs])
+    with open(os.path.join(out, "summary.json"), "w") as f:
+        json.dump(table, f, indent=1)
+    with open(os.path.join(out, "summary.md"), "w") as f:
+        f.write(markdown(table))
+    print(markdown(table), end="")
+    print(f"wrote {len(runs)} runs of {len(by_task)} task(s) under {out}")
+    return 0

@@ -13,15 +13,14 @@ steps for PIPER). The fused driver runs `steps` training steps as one jitted `la
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
-import os
 import time
 
 import jax
 import jax.numpy as jnp
 
 import piper_jax as pj
+from experiments import bench_io
 from piper_jax import hierarchy, preferences, sac
 from piper_jax.train import _level_specs
 
@@ -168,12 +167,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--num-envs", type=int, default=None)
     parser.add_argument("--out", default=None)
     args = parser.parse_args(argv)
-    dev = jax.devices()[0]
-    meta = {
-        "date": datetime.date.today().isoformat(),
-        "device": getattr(dev, "device_kind", dev.platform),
-        "jax": jax.__version__,
-    }
+    meta = bench_io.run_meta()
     print(json.dumps(meta), flush=True)
     changes = {"num_envs": args.num_envs} if args.num_envs else {}
     rows = []
@@ -181,10 +175,7 @@ def main(argv: list[str] | None = None) -> int:
         row = bench(args.task, variant, args.steps, args.preset, **changes)
         rows.append(row)
         print(json.dumps(row), flush=True)
-        if args.out:
-            os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
-            with open(args.out, "w") as f:
-                json.dump({"meta": meta, "rows": rows}, f, indent=1)
+        bench_io.save(args.out, meta, rows)
     return 0
 
 

@@ -11,13 +11,12 @@ which adds the working memory of the step (activations, sampled batches, the rol
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
-import os
 
 import jax
 
 import piper_jax as pj
+from experiments import bench_io
 
 COMPONENTS = ("low", "high", "reward", "pebble", "disc", "low_buffer", "high_buffer", "demo_buffer")
 CARDS_GB = {"H100 80GB": 80.0, "H200 141GB": 141.0}
@@ -74,12 +73,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 16, 64])
     parser.add_argument("--out", default=None)
     args = parser.parse_args(argv)
-    dev = jax.devices()[0]
-    meta = {
-        "date": datetime.date.today().isoformat(),
-        "device": getattr(dev, "device_kind", dev.platform),
-        "jax": jax.__version__,
-    }
+    meta = bench_io.run_meta()
     rows = []
     for task in args.tasks:
         for episodes in args.buffer_episodes:
@@ -92,10 +86,7 @@ def main(argv: list[str] | None = None) -> int:
                 row = measure_peak(task, args.variant, seeds)
                 rows.append(row)
                 print(json.dumps(row), flush=True)
-    if args.out:
-        os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
-        with open(args.out, "w") as f:
-            json.dump({"meta": meta, "rows": rows}, f, indent=1)
+    bench_io.save(args.out, meta, rows)
     return 0
 
 

@@ -14,15 +14,14 @@
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
-import os
 import time
 
 import jax
 import jax.numpy as jnp
 
 import piper_jax as pj
+from experiments import bench_io
 from piper_jax import sac
 
 
@@ -184,12 +183,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default=None)
     args = parser.parse_args(argv)
     hidden = tuple(args.hidden)
-    dev = jax.devices()[0]
-    meta = {
-        "date": datetime.date.today().isoformat(),
-        "device": getattr(dev, "device_kind", dev.platform),
-        "jax": jax.__version__,
-    }
+    meta = bench_io.run_meta()
     if jax.default_backend() == "gpu":
         meta["matmul_bf16_flops"] = matmul_rate(jnp.bfloat16)
         with jax.default_matmul_precision("highest"):
@@ -203,7 +197,7 @@ def main(argv: list[str] | None = None) -> int:
             r = bench_updates(seeds, precision, args.updates, args.batch, hidden)
             rows.append(r)
             print(json.dumps(r), flush=True)
-            _save(args.out, meta, rows)
+            bench_io.save(args.out, meta, rows)
     small = (
         {}
         if hidden == (512, 512, 512)
@@ -222,16 +216,8 @@ def main(argv: list[str] | None = None) -> int:
                 )
                 rows.append(r)
                 print(json.dumps(r), flush=True)
-                _save(args.out, meta, rows)
+                bench_io.save(args.out, meta, rows)
     return 0
-
-
-def _save(out: str | None, meta: dict, rows: list) -> None:
-    """Writes the raw numbers after every row, so a run cut short keeps what it measured."""
-    if out:
-        os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
-        with open(out, "w") as f:
-            json.dump({"meta": meta, "rows": rows}, f, indent=1)
 
 
 if __name__ == "__main__":

@@ -278,8 +278,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="runs/demo")
     p.set_defaults(fn=_cmd_demo)
 
-    p = sub.add_parser("bench", help="benchmarks: `bench envs|train|fusion|memory ...`")
-    p.add_argument("what", choices=["envs", "train", "fusion", "memory"])
+    p = sub.add_parser("bench", help="benchmarks (see BENCHMARKS.md): `bench NAME [options]`")
+    p.add_argument("what", choices=["envs", "train", "fusion", "memory", "seeds", "stages"])
     p.add_argument("rest", nargs=argparse.REMAINDER)
     p.set_defaults(fn=_cmd_bench)
 

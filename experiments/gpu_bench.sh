@@ -3,10 +3,13 @@
 #   envs  -> experiments/bench_envs.py over every task and batch 1 ... 16384
 #   train -> experiments/bench_train.py (SAC updates vs seeds and precision, training steps)
 #   fusion -> experiments/bench_fusion.py (Python host loop vs the fused scan, same config)
+#   seeds  -> experiments/bench_seeds.py (whole runs vs vmapped seeds, compile included)
+#   stages -> experiments/bench_stages.py (rollout, insert, reward model, SAC timed apart)
+#   memory -> experiments/bench_memory.py (state bytes per seed; --measure for the peak)
 #   reproduce TASK "VARIANTS" -> piper-jax sweep at the paper's preset, then piper-jax report
 #   evidence -> piper-jax sweep of PIPER and HIER on maze (paper preset, 5 seeds), the two in
 #               parallel (two processes), bringing back metrics, configs and the plot (not checkpoints)
-# Usage on the device machine: bash experiments/gpu_bench.sh envs|train|fusion|evidence|reproduce [extra args]
+# Usage on the device machine: bash experiments/gpu_bench.sh MODE [extra args]
 set -uo pipefail
 what=${1:-envs}; shift || true
 if [ -z "${SKIP_WHEELS:-}" ]; then  # SKIP_WHEELS=1: a machine that has mujoco already
@@ -18,9 +21,9 @@ out=${OUT:-/tmp/out}
 mkdir -p "$out"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$out/gpu.txt"
 case "$what" in
-  envs) python3 -m experiments.bench_envs --out "$out/bench_envs_gpu.json" "$@" 2>&1 | tee "$out/bench_envs_gpu.log" ;;
-  fusion) python3 -m experiments.bench_fusion --out "$out/bench_fusion_gpu.json" "$@" 2>&1 | tee "$out/bench_fusion_gpu.log" ;;
-  train) python3 -m experiments.bench_train --out "$out/bench_train_gpu.json" "$@" 2>&1 | tee "$out/bench_train_gpu.log" ;;
+  envs|train|fusion|seeds|stages|memory)
+    python3 -m "experiments.bench_$what" --out "$out/bench_${what}_gpu.json" "$@" 2>&1 |
+      tee "$out/bench_${what}_gpu.log" ;;
   evidence)
     # PIPER and HIER side by side on one card (two processes, so both get curves even if the
     # call's time runs out); metrics are written after every evaluation, so a cut run keeps them.

@@ -1,0 +1,82 @@
+"""Seeds: wall time of whole training runs against the number of vmapped seeds, compile included.
+
+Each row is one `jax.jit(jax.vmap(trainer.train))` call (init, every chunk, the in-jit
+evaluations) for `seeds` seeds of `task` at the paper's settings, timed from the first trace to
+the result on the host; compile time is also reported apart. Targets (issue #7): 10 seeds of
+PIPER at the paper's maze budget (6.75e5 env steps each) in under 3 minutes on one H100/H200,
+compile included; all five tasks x 5 seeds in under 15 minutes.
+
+    python -m experiments.bench_seeds --tasks maze --seeds 1 4 10 16 64 --out results.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import jax
+import numpy as np
+
+import piper_jax as pj
+from experiments import bench_io
+
+
+def bench(task: str, variant: str, seeds: int, **changes) -> dict:
+    """Wall time, compile time and seed-env-steps/s of one whole vmapped run."""
+    cfg = pj.task_config(task, variant, **changes)
+    trainer = pj.make_train(cfg)
+    hp = pj.stack_hparams([pj.default_hparams(task, variant)] * seeds)
+    keys = jax.random.split(jax.random.PRNGKey(0), seeds)
+    t0 = time.perf_counter()
+    compiled = jax.jit(jax.vmap(trainer.train)).lower(keys, hp).compile()
+    compile_s = time.perf_counter() - t0
+    _, metrics = compiled(keys, hp)
+    success = np.asarray(jax.device_get(metrics["eval_success"]))  # [seeds, chunks]
+    wall_s = time.perf_counter() - t0
+    env_steps = trainer.num_chunks * trainer.env_steps_per_chunk
+    return {
+        "bench": "seeds",
+        "task": task,
+        "variant": variant,
+        "seeds": seeds,
+        "num_envs": cfg.num_envs,
+        "env_steps_per_seed": env_steps,
+        "compile_s": round(compile_s, 1),
+        "wall_s_with_compile": round(wall_s, 1),
+        "seed_env_steps_per_s": seeds * env_steps / (wall_s - compile_s),
+        "final_success_mean": float(success[:, -1].mean()),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="bench_seeds", description=__doc__)
+    parser.add_argument("--tasks", nargs="+", default=["maze"])
+    parser.add_argument("--variant", default="piper")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[1, 4, 16, 64])
+    parser.add_argument("--num-envs", type=int, default=None)
+    parser.add_argument("--total-steps", type=int, default=None, help="default: the paper's")
+    parser.add_argument("--out", default=None)
+    args = parser.parse_args(argv)
+    changes = {}
+    if args.num_envs:
+        changes["num_envs"] = args.num_envs
+    if args.total_steps:
+        changes["total_env_steps"] = args.total_steps
+    meta = bench_io.run_meta()
+    print(json.dumps(meta), flush=True)
+    rows = []
+    for task in args.tasks:
+        for seeds in args.seeds:
+            row = bench(task, args.variant, seeds, **changes)
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+            bench_io.save(args.out, meta, rows)
+    return 0
+
+
+if __name__ == "__main__":
+    from envs_mjx import _jax_setup
+
+    _jax_setup.configure()
+    raise SystemExit(main())

@@ -1,0 +1,113 @@
+"""Stages: where a training step's time goes (simulation, reward model, SAC), timed in isolation.
+
+For one configuration and `--seeds` vmapped seeds, each stage is jitted on its own and timed
+after a warm-up, on a state whose buffers have been filled by a few real training steps:
+
+- rollout: `num_envs` episodes of both levels acting (the simulation, with the policies' forward
+  passes, and the labels' inputs collected);
+- insert: normaliser statistics and the ring buffers;
+- reward: `reward_steps` reward-model updates (sampling pairs, PiL labels with V_L, the
+  Bradley-Terry step), PIPER variants only;
+- sac: `grad_steps` gradient steps of both levels (HER sampling, learned-reward relabelling,
+  critic and actor updates);
+- step: the whole fused `train_step`, to compare with the sum.
+
+    python -m experiments.bench_stages --task maze --variant piper --seeds 1 8 --preset quick
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import jax
+
+import piper_jax as pj
+from experiments import bench_io
+
+
+def _best(fn, *args, repeats: int = 3) -> float:
+    jax.block_until_ready(fn(*args))
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def bench(task: str, variant: str, seeds: int, preset: str, **changes) -> dict:
+    make = pj.quick_config if preset == "quick" else pj.task_config
+    trainer = pj.make_train(make(task, variant, **changes))
+    parts, cfg = trainer.parts, trainer.config
+    hp = pj.stack_hparams([pj.default_hparams(task, variant)] * seeds)
+    keys = jax.random.split(jax.random.PRNGKey(0), seeds)
+    state = jax.jit(jax.vmap(trainer.init))(keys, hp)
+    step = jax.jit(jax.vmap(trainer.train_step))
+    for _ in range(2):  # fill the buffers so that sampling reads real episodes
+        state, _ = step(state)
+    n = cfg.num_envs
+
+    def rollout(s):
+        ks = jax.random.split(s.key, n)
+        return jax.vmap(lambda k: trainer.episode(s, k, False))(ks)
+
+    episodes = jax.jit(jax.vmap(rollout))
+    ep = episodes(state)
+
+    def scan_of(fn, count):
+        def run(s):
+            ks = jax.random.split(s.key, count)
+            return jax.lax.scan(lambda c, k: fn(c, k), s, ks)[0]
+
+        return jax.jit(jax.vmap(run))
+
+    times = {
+        "rollout": _best(episodes, state),
+        "insert": _best(jax.jit(jax.vmap(parts.insert)), state, ep),
+        "sac": _best(scan_of(parts.grad_step, parts.grad_steps), state),
+        "step": _best(step, state),
+    }
+    if parts.reward_step is not None:
+        times["reward"] = _best(scan_of(parts.reward_step, parts.reward_steps), state)
+    parts_sum = sum(v for k, v in times.items() if k != "step")
+    return {
+        "bench": "stages",
+        "task": task,
+        "variant": variant,
+        "preset": preset,
+        "seeds": seeds,
+        "num_envs": n,
+        "seconds": {k: round(v, 5) for k, v in times.items()},
+        "share_of_parts": {k: round(v / parts_sum, 3) for k, v in times.items() if k != "step"},
+        "step_vs_sum_of_parts": round(times["step"] / parts_sum, 3),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="bench_stages", description=__doc__)
+    parser.add_argument("--task", default="maze")
+    parser.add_argument("--variant", default="piper")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[1, 8])
+    parser.add_argument("--preset", choices=["quick", "paper"], default="quick")
+    parser.add_argument("--num-envs", type=int, default=None)
+    parser.add_argument("--out", default=None)
+    args = parser.parse_args(argv)
+    changes = {"num_envs": args.num_envs} if args.num_envs else {}
+    meta = bench_io.run_meta()
+    print(json.dumps(meta), flush=True)
+    rows = []
+    for seeds in args.seeds:
+        row = bench(args.task, args.variant, seeds, args.preset, **changes)
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+        bench_io.save(args.out, meta, rows)
+    return 0
+
+
+if __name__ == "__main__":
+    from envs_mjx import _jax_setup
+
+    _jax_setup.configure()
+    raise SystemExit(main())

@@ -11,8 +11,10 @@ continuous relaxation; absent when n = 1), the last m are the arguments, mapped 
 - kitchen: `ee_reach(x, y, z)` (resolved-rate control of the grasp site, the hand facing the
   door; fingers keep their state), `ee_open`, `ee_close` (the arm holds still).
 
-"Fingers keep their state" reads the state off the observation: fingers closed past half their
-range stay commanded shut (so a grasp holds while the hand moves), otherwise open.
+"Fingers keep their state": the gripper tasks repeat the fingers' last command, read from the
+position targets in `data.ctrl` (a grasp stays shut while the hand moves, even with the fingers
+stopped on the block far from closed); the kitchen hand, whose finger targets track the joints,
+counts fingers closed past half their range as shut.
 """
 
 from __future__ import annotations
@@ -87,9 +89,12 @@ def _maze(env: Env) -> Primitives:
 def _gripper(env: Env) -> Primitives:
     from envs_mjx import gripper
 
+    ids = env.gripper_ids
+
     def controller(state: State, index: jax.Array, target: jax.Array) -> jax.Array:
         obs = state.obs["observation"]
-        held = _held_command(obs[18:20], gripper.FINGER_MAX)
+        last_target = jnp.mean(state.data.ctrl[ids.finger_ctrl])  # 0 shut ... FINGER_MAX open
+        held = _held_command(last_target, gripper.FINGER_MAX)
         move = jnp.where(index == 0, gripper.move_action(obs[:3], target, 1.2), 0.0)
         finger = jnp.select([index == 1, index == 2], [1.0, -1.0], held)
         return jnp.concatenate([move, finger[None]]).astype(jnp.float32)

@@ -22,6 +22,7 @@ import jax.numpy as jnp
 import piper_jax as pj
 from experiments import bench_io
 from piper_jax import hierarchy, preferences, sac
+from piper_jax.config import PIPER_VARIANTS
 from piper_jax.train import _level_specs
 
 
@@ -113,8 +114,17 @@ def host_loop_step(trainer: pj.Trainer, fns: dict, state, key: jax.Array):
     return fns["polyak"](state)
 
 
+# The host loop re-implements the rollout of these (no subgoal tests, primitives, discriminator
+# or PEBBLE sessions).
+HOST_LOOP_VARIANTS = ("hier", "flat", "rflat", "sac_dense", *PIPER_VARIANTS)
+
+
 def bench(task: str, variant: str, steps: int, preset: str, **changes) -> dict:
     """Env steps/s and compile time of the host loop and the fused scan, one seed."""
+    if variant not in HOST_LOOP_VARIANTS:
+        raise SystemExit(
+            f"bench fusion: variant {variant!r} not supported; use {HOST_LOOP_VARIANTS}"
+        )
     make = pj.quick_config if preset == "quick" else pj.task_config
     cfg = make(task, variant, **changes)
     trainer = pj.make_train(cfg)

@@ -1,9 +1,10 @@
 """Devices and hosts of a run: how many local devices shard the members, and which members
 (and which run subdirectory) belong to this process when several hosts share a sweep.
 
-Multi-host runs use JAX's own runtime: with `JAX_COORDINATOR_ADDRESS` set (plus
-`JAX_NUM_PROCESSES` and `JAX_PROCESS_ID`, or a cluster JAX detects, e.g. SLURM or Open MPI),
-`jax.distributed.initialize` connects the processes. Members are independent, so process p takes
+Multi-host runs use JAX's own runtime: with `JAX_COORDINATOR_ADDRESS` set (required), plus
+`JAX_NUM_PROCESSES` and `JAX_PROCESS_ID` or a cluster from which JAX reads them (SLURM, Open MPI),
+`jax.distributed.initialize` connects the processes. Without `JAX_COORDINATOR_ADDRESS` every
+process runs alone. Members are independent, so process p takes
 the members p, p + P, p + 2P, ... and shards them over its own devices; its run directory is
 `OUT/host{p}` (metrics, config and checkpoints), and `piper-jax plot OUT` merges the hosts.
 """

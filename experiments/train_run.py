@@ -188,7 +188,7 @@ def run(args) -> int:
         "config": run_dir.config_to_json(cfg),
         "hparam_changes": hp_changes,
         "hparams": {k: float(v[0]) for k, v in dataclasses.asdict(hp).items()},
-        "seeds": sorted({seed for _, seed in members}),
+        "seeds": seeds,  # all hosts' (`members` holds this host's)
         "members": members,
         "devices": devices,
         "host": {"index": host.index, "count": host.count},

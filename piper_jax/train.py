@@ -53,8 +53,9 @@ class TrainState:
 @dataclasses.dataclass(frozen=True)
 class TrainerParts:
     """The pieces one training step is made of, for drivers other than the fused scan (the
-    host-loop benchmark): insert episodes, one reward-model step (PIPER variants and RFLAT),
-    one gradient step of both levels, the target update; and how many steps of each."""
+    host-loop and stage benchmarks): insert episodes, one reward-model step (PIPER variants and
+    RFLAT; DAC's discriminator and PEBBLE's sessions are not exposed), one gradient step of both
+    levels, the target update; and how many steps of each."""
 
     insert: Callable[[TrainState, hierarchy.Episode], TrainState]
     reward_step: Callable[[TrainState, jax.Array], tuple[TrainState, dict]] | None
@@ -273,15 +274,35 @@ def make_train(config: TrainConfig) -> Trainer:
             return learned
         nxt = sac.preprocess(low_spec, state.low.normalizer, batch.next_obs, batch.goal)
         intrinsic = pebble_lib.entropy_reward(nxt)
+        # PEBBLE normalises the entropy reward by a running std; scaling it into [0, 1] within
+        # the batch keeps its returns inside the critic's clip of the learned reward's range.
+        intrinsic = intrinsic / jnp.maximum(intrinsic.max(), 1e-6)
         return jnp.where(state.step < config.pebble_unsup_steps, intrinsic, learned)
 
+    def _pebble_reset_critic(state: TrainState, key: jax.Array) -> TrainState:
+        """PEBBLE resets the critic when pre-training ends: its Q values valued the entropy
+        reward, not the task's."""
+        fresh = sac.init(low_spec, key, state.hparams.entropy_coef)
+        now = state.step == config.pebble_unsup_steps
+        pick = lambda new, old: jax.tree.map(lambda a, b: jnp.where(now, a, b), new, old)
+        low = state.low.replace(
+            critic=pick(fresh.critic, state.low.critic),
+            target_critic=pick(fresh.target_critic, state.low.target_critic),
+            critic_opt=pick(fresh.critic_opt, state.low.critic_opt),
+        )
+        return state.replace(low=low)
+
     def pebble_step(state: TrainState, key: jax.Array) -> tuple[TrainState, dict]:
-        """A feedback session when one is due and budget remains, then the ensemble's updates."""
+        """After unsupervised pre-training, a feedback session when one is due and budget
+        remains, and the ensemble's updates after each session (as PEBBLE trains its reward
+        model after every round of feedback, not once the budget is spent)."""
         k_query, k_update = jax.random.split(key)
         ps = state.pebble
         inputs = _pebble_inputs(state)
-        due = (state.step % config.pebble_query_every == 0) & (
-            ps.feedback + pebble_spec.queries <= pebble_spec.budget
+        due = (
+            (state.step >= config.pebble_unsup_steps)
+            & (state.step % config.pebble_query_every == 0)
+            & (ps.feedback + pebble_spec.queries <= pebble_spec.budget)
         )
         quiet = {"disagreement": jnp.float32(0.0), "ties": jnp.float32(0.0)}
         ps, qmetrics = jax.lax.cond(
@@ -300,7 +321,7 @@ def make_train(config: TrainConfig) -> Trainer:
             return jax.lax.scan(update, p, jax.random.split(k_update, reward_steps))
 
         nothing = {"loss": jnp.zeros(reward_steps), "accuracy": jnp.zeros(reward_steps)}
-        ps, umetrics = jax.lax.cond(ps.labels.size > 0, updates, lambda p: (p, nothing), ps)
+        ps, umetrics = jax.lax.cond(due, updates, lambda p: (p, nothing), ps)
         metrics = {**qmetrics, **jax.tree.map(jnp.mean, umetrics), "feedback": ps.feedback}
         return state.replace(pebble=ps), {f"pebble/{m}": v for m, v in metrics.items()}
 
@@ -460,7 +481,9 @@ def make_train(config: TrainConfig) -> Trainer:
                 disc_step, state, jax.random.split(k_disc, reward_steps)
             )
         if config.pebble:
-            k_grad, k_pebble = jax.random.split(k_grad)
+            k_grad, k_pebble, k_reset = jax.random.split(k_grad, 3)
+            if config.pebble_unsup_steps:
+                state = _pebble_reset_critic(state, k_reset)
             state, reward_metrics = pebble_step(state, k_pebble)
         if learner is not None:  # reward learning first, then policy learning (Algorithm 1)
             k_grad, k_reward = jax.random.split(k_grad)

@@ -89,7 +89,7 @@ def test_pebble_dense_end_to_end_spends_its_budget():
         chunks=2,
         env_overrides=MAZE_EASY,
         pebble_queries=4,
-        pebble_feedback=12,
+        pebble_feedback=8,
         pebble_segment=10,
         pebble_unsup_steps=1,
     )
@@ -98,12 +98,14 @@ def test_pebble_dense_end_to_end_spends_its_budget():
     assert trainer.env.config.reward_type == "dense"
     chunk = jax.jit(trainer.run_chunk)
     state, metrics = chunk(state)
-    assert int(state.pebble.feedback) == 8  # 4 per training step, 2 steps per chunk
+    # step 0 is pre-training (no queries, no ensemble updates), step 1 asks 4 queries
+    np.testing.assert_array_equal(metrics["pebble/feedback"], [0, 4])
+    assert float(metrics["pebble/loss"][0]) == 0.0 < float(metrics["pebble/loss"][1])
     state, metrics = chunk(state)
-    assert int(state.pebble.feedback) == 12  # the budget caps it
-    assert int(state.pebble.labels.size) == 12
+    np.testing.assert_array_equal(metrics["pebble/feedback"], [8, 8])  # the budget caps it
+    assert float(metrics["pebble/loss"][1]) == 0.0  # no session, no ensemble update
+    assert int(state.pebble.labels.size) == 8
     assert np.isfinite(np.asarray(metrics["low/critic_loss"])).all()
-    assert np.isfinite(np.asarray(metrics["pebble/loss"])).all()
 
 
 @pytest.mark.parametrize("bad", [{"pebble_queries": 0}, {"pebble_members": 0}])

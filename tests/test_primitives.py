@@ -79,3 +79,21 @@ def test_kitchen_ee_reach_goes_to_the_handle():
     assert np.linalg.norm(hand - target) < 0.02, (hand, target)
     fingers = np.asarray(state.obs["observation"][7:9])
     assert np.all(fingers > 0.8 * kitchen.FINGER_MAX)  # reach keeps the fingers open
+
+
+def test_gripper_reach_keeps_a_grasp_on_the_block():
+    """Fingers stopped on the cube (far from shut) must stay commanded closed while reaching."""
+    env = envs_mjx.make("pick_place")
+    prims = make_primitives(env)
+
+    def body(state, _):
+        return env.step(state, env.demo_action(state)), None
+
+    def episode(k):
+        return jax.lax.scan(body, env.reset(k), None, length=20)
+
+    state, _ = jax.jit(episode)(jax.random.PRNGKey(0))
+    opening = np.asarray(state.obs["observation"][18:20])
+    assert np.all(opening > 0.4 * gripper.FINGER_MAX), opening  # on the block, not shut
+    reach = jnp.asarray([1.0, -1.0, -1.0, 0.0, 0.0, 1.0], jnp.float32)
+    assert float(prims.action(state, reach)[3]) == -1.0

@@ -133,9 +133,18 @@ class Run:
         return sharding.padded_count(len(self.members), self.devices)
 
     def init_state(self) -> pj.TrainState:
-        """The members' initial state (on one device; see `place`)."""
+        """The members' initial state on one device (the template checkpoints restore into)."""
         keys = jnp.stack([jax.random.PRNGKey(s) for s in self.seeds])
         return jax.jit(jax.vmap(self.trainer.init))(keys, self.hparams)
+
+    def placed_init_state(self) -> pj.TrainState:
+        """The initial state, padded and built in place on every device of the mesh (no device
+        ever holds all members)."""
+        if self.mesh is None:
+            return self.init_state()
+        keys = jnp.stack([jax.random.PRNGKey(s) for s in self.seeds])
+        keys, hp = sharding.pad((keys, self.hparams), self.padded)
+        return jax.jit(sharding.sharded(self.trainer.init, self.mesh))(keys, hp)
 
     def place(self, state: pj.TrainState) -> pj.TrainState:
         """`state` padded and split over the mesh (unchanged on one device)."""
@@ -217,7 +226,7 @@ def run(args) -> int:
         record["tensorboard"],
         devices,
     )
-    return loop(r, r.place(r.init_state()), start_chunk=0)
+    return loop(r, r.placed_init_state(), start_chunk=0)
 
 
 def resume(out: str, args=None) -> int:

@@ -505,6 +505,11 @@ def make_train(config: TrainConfig) -> Trainer:
             train_return=ep.env_reward.sum(-1).mean(),
             env_steps=state.env_steps,
         )
+        if high_spec is not None and learns_low:
+            # how often the low level reaches the subgoal it was given within its k steps: the
+            # first thing to look at when a hierarchical agent does not learn
+            reached = reward_fn(ep.ag[:, k::k], ep.low_goal[:, ::k]) == 0
+            metrics["low/subgoal_success"] = reached.mean()
         return state, metrics
 
     def evaluate(state: TrainState, key: jax.Array) -> jax.Array:

@@ -71,10 +71,15 @@ def test_run_chunk_compiles_once(hier_maze):
 def test_buffer_fills_with_rollouts(hier_maze):
     trainer, hp = hier_maze
     state = jax.jit(trainer.init)(jax.random.PRNGKey(3), hp)
-    state, _ = jax.jit(trainer.run_chunk)(state)
+    state, metrics = jax.jit(trainer.run_chunk)(state)
     n = trainer.config.steps_per_chunk * trainer.config.num_envs
     assert int(state.low_buffer.size) == int(state.high_buffer.size) == n
     env = trainer.env
+    # the subgoal-success metric is the share of high-level steps whose subgoal was reached
+    lb, k = state.low_buffer.data, env.subgoal_period
+    reached = env.compute_reward(lb.ag[:n, k::k], lb.goal[:n, ::k]) == 0
+    got = float(np.mean(metrics["low/subgoal_success"]))
+    np.testing.assert_allclose(got, float(reached.mean()), atol=1e-6)
     hb = state.high_buffer.data
     # the high level's subgoals lie in [-1, 1] and the stored summed rewards are in [-k, 0]
     assert float(jnp.abs(hb.subgoal_action[:n]).max()) <= 1.0

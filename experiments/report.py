@@ -94,8 +94,10 @@ def run(roots: list[str], out: str) -> int:
         record = _record(run_dir)
         task = record["config"]["task"]
         name = "+".join(sorted({m[0] for m in record["members"]}))
-        host = record.get("host", {}).get("index")
-        dest = os.path.join(out, task, name if host is None else f"{name}-host{host}")
+        host = record.get("host", {"index": 0, "count": 1})
+        if host["count"] > 1:  # one folder per host of a multi-host run
+            name = f"{name}-host{host['index']}"
+        dest = os.path.join(out, task, name)
         os.makedirs(dest, exist_ok=True)
         for f in ("metrics.jsonl", "config.json"):
             shutil.copy(os.path.join(run_dir, f), os.path.join(dest, f))

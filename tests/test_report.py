@@ -8,11 +8,13 @@ import pytest
 from experiments import report
 
 
-def _fake_run(path, task, variant, finals, device="NVIDIA H100 80GB HBM3"):
+def _fake_run(path, task, variant, finals, device="NVIDIA H100 80GB HBM3", host=(0, 1)):
     os.makedirs(path)
     members = [[variant, s] for s in range(len(finals))]
+    record = {"config": {"task": task}, "members": members, "device": device}
+    record["host"] = {"index": host[0], "count": host[1]}
     with open(os.path.join(path, "config.json"), "w") as f:
-        json.dump({"config": {"task": task}, "members": members, "device": device}, f)
+        json.dump(record, f)
     with open(os.path.join(path, "metrics.jsonl"), "w") as f:
         for seed, final in enumerate(finals):
             for steps, success in ((1000, 0.0), (2000, final)):
@@ -24,7 +26,7 @@ def test_report_tables_final_success_per_task_and_method(tmp_path):
     sweep = tmp_path / "sweep"
     _fake_run(str(sweep / "maze" / "piper"), "maze", "piper", [1.0, 0.5])
     _fake_run(str(sweep / "maze" / "hier"), "maze", "hier", [0.0, 0.0])
-    _fake_run(str(sweep / "push" / "flat"), "push", "flat", [0.25])
+    _fake_run(str(sweep / "push" / "flat" / "host0"), "push", "flat", [0.25], host=(0, 2))
     out = tmp_path / "results"
     assert report.run([str(sweep)], str(out)) == 0
     rows = json.loads((out / "summary.json").read_text())
@@ -33,7 +35,8 @@ def test_report_tables_final_success_per_task_and_method(tmp_path):
     assert table[("maze", "piper")]["final_success_std"] == pytest.approx(0.25)
     assert table[("maze", "hier")]["seeds"] == 2 and table[("push", "flat")]["seeds"] == 1
     assert table[("maze", "piper")]["wall_time_s"] == pytest.approx(20.0)
-    assert (out / "maze" / "piper" / "metrics.jsonl").exists()
+    assert (out / "maze" / "piper" / "metrics.jsonl").exists()  # one host: no suffix
+    assert (out / "push" / "flat-host0" / "metrics.jsonl").exists()
     assert "| maze | piper | 2 | 0.75 +/- 0.25 |" in (out / "summary.md").read_text()
     assert (out / "maze" / "success.png").exists()  # matplotlib is in the test extra
 

@@ -201,4 +201,5 @@ def test_every_variant_on_every_task(task, variant):
     trainer = pj.make_train(tiny(task, variant))
     state = jax.jit(trainer.init)(jax.random.PRNGKey(0), pj.default_hparams(task, variant))
     _, metrics = jax.jit(trainer.run_chunk)(state)
-    assert np.isfinite(np.asarray(metrics["low/critic_loss"])).all()
+    losses = [v for name, v in metrics.items() if name.endswith("critic_loss")]  # RAPS: high only
+    assert losses and all(np.isfinite(np.asarray(v)).all() for v in losses)

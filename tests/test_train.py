@@ -241,17 +241,6 @@ def test_raps_end_to_end_only_the_high_level_learns():
     )
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("task", ["maze", "pick_place", "push", "hollow", "kitchen"])
-@pytest.mark.parametrize("variant", ["hac", "dac", "sac_dense", "raps", "pebble_dense"])
-def test_every_baseline_on_every_task(task, variant):
-    trainer = pj.make_train(tiny(task, variant))
-    state = jax.jit(trainer.init)(jax.random.PRNGKey(0), pj.default_hparams(task, variant))
-    state, metrics = jax.jit(trainer.run_chunk)(state)
-    losses = [v for name, v in metrics.items() if name.endswith("critic_loss")]
-    assert losses and all(np.isfinite(np.asarray(v)).all() for v in losses)
-
-
 def test_numerics_options_reach_the_products():
     cfg = tiny(
         "maze",

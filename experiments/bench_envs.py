@@ -14,7 +14,6 @@ available, `mujoco.rollout` over a batch with threads.
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
 import os
 import platform
@@ -26,11 +25,7 @@ import mujoco
 import numpy as np
 
 import envs_mjx
-
-
-def _device_name() -> str:
-    dev = jax.devices()[0]
-    return getattr(dev, "device_kind", dev.platform)
+from experiments import bench_io
 
 
 def bench_mjx(env: envs_mjx.Env, batch: int, steps: int, seed: int = 0) -> dict:
@@ -134,24 +129,14 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     backend = jax.default_backend()
     batches = args.batches or ([1, 1024, 4096, 16384] if backend == "gpu" else [1, 4, 16, 64])
-    device = _device_name()
     meta = {
-        "date": datetime.date.today().isoformat(),
-        "device": device,
+        **bench_io.run_meta(),
         "backend": backend,
-        "jax": jax.__version__,
         "mujoco": mujoco.__version__,
         "cpu": platform.processor() or platform.machine(),
         "cpu_count": os.cpu_count(),
     }
-    print(json.dumps(meta))
-    rows = []
-
-    def save() -> None:  # after every row, so a run cut short keeps what it measured
-        if args.out:
-            os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
-            with open(args.out, "w") as f:
-                json.dump({"meta": meta, "rows": rows}, f, indent=1)
+    results = bench_io.Results(args.out, meta)
 
     for task in args.tasks:
         env = envs_mjx.make(task)
@@ -166,8 +151,7 @@ def main(argv: list[str] | None = None) -> int:
             if peer_rollout and "env_steps_per_s" in peer_rollout:
                 r["peer_rollout"] = peer_rollout["env_steps_per_s"]
             r["ratio_vs_c"] = r["env_steps_per_s"] / peer["env_steps_per_s"]
-            rows.append(r)
-            save()
+            results.add(r, echo=False)
             print(
                 f"{task:10s} batch {batch:6d}: {r['env_steps_per_s']:12.0f} env steps/s "
                 f"(x{r['ratio_vs_c']:.1f} vs C loop), compile {r['compile_s']}s, "

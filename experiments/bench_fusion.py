@@ -13,7 +13,6 @@ steps for PIPER). The fused driver runs `steps` training steps as one jitted `la
 from __future__ import annotations
 
 import argparse
-import json
 import time
 
 import jax
@@ -21,7 +20,7 @@ import jax.numpy as jnp
 
 import piper_jax as pj
 from experiments import bench_io
-from piper_jax import hierarchy, preferences, sac
+from piper_jax import hierarchy, sac
 from piper_jax.config import PIPER_VARIANTS
 from piper_jax.train import _level_specs
 
@@ -59,11 +58,9 @@ def _host_functions(trainer: pj.Trainer):
         "insert": jax.jit(trainer.parts.insert),
         "grad_step": jax.jit(trainer.parts.grad_step),
         "reward_step": jax.jit(trainer.parts.reward_step) if trainer.parts.reward_step else None,
-        "reward_polyak": jax.jit(
-            lambda st: st.replace(
-                reward=preferences.polyak_update(st.reward, st.hparams.reward_polyak)
-            )
-        ),
+        "reward_polyak": jax.jit(trainer.parts.reward_polyak)
+        if trainer.parts.reward_polyak
+        else None,
         "polyak": jax.jit(trainer.parts.polyak),
     }
 
@@ -177,15 +174,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--num-envs", type=int, default=None)
     parser.add_argument("--out", default=None)
     args = parser.parse_args(argv)
-    meta = bench_io.run_meta()
-    print(json.dumps(meta), flush=True)
+    results = bench_io.Results(args.out)
     changes = {"num_envs": args.num_envs} if args.num_envs else {}
-    rows = []
     for variant in args.variants:
-        row = bench(args.task, variant, args.steps, args.preset, **changes)
-        rows.append(row)
-        print(json.dumps(row), flush=True)
-        bench_io.save(args.out, meta, rows)
+        results.add(bench(args.task, variant, args.steps, args.preset, **changes))
     return 0
 
 

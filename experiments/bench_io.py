@@ -1,4 +1,4 @@
-"""What every benchmark script shares: the run's metadata and saving raw rows as they come."""
+"""What every benchmark script shares: the run's metadata and raw rows saved as they come."""
 
 from __future__ import annotations
 
@@ -19,9 +19,20 @@ def run_meta() -> dict:
     }
 
 
-def save(out: str | None, meta: dict, rows: list) -> None:
-    """Writes the raw numbers after every row, so a run cut short keeps what it measured."""
-    if out:
-        os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
-        with open(out, "w") as f:
-            json.dump({"meta": meta, "rows": rows}, f, indent=1)
+class Results:
+    """The rows of one benchmark run: each printed as JSON (unless `echo=False`) and the file
+    rewritten after every row, so a run cut short keeps what it measured."""
+
+    def __init__(self, out: str | None, meta: dict | None = None):
+        self.out, self.meta, self.rows = out, meta or run_meta(), []
+        print(json.dumps(self.meta), flush=True)
+
+    def add(self, row: dict, echo: bool = True) -> dict:
+        self.rows.append(row)
+        if echo:
+            print(json.dumps(row), flush=True)
+        if self.out:
+            os.makedirs(os.path.dirname(os.path.abspath(self.out)), exist_ok=True)
+            with open(self.out, "w") as f:
+                json.dump({"meta": self.meta, "rows": self.rows}, f, indent=1)
+        return row

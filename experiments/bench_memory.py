@@ -11,7 +11,6 @@ which adds the working memory of the step (activations, sampled batches, the rol
 from __future__ import annotations
 
 import argparse
-import json
 
 import jax
 
@@ -73,20 +72,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 16, 64])
     parser.add_argument("--out", default=None)
     args = parser.parse_args(argv)
-    meta = bench_io.run_meta()
-    rows = []
+    results = bench_io.Results(args.out)
     for task in args.tasks:
         for episodes in args.buffer_episodes:
             changes = {"buffer_episodes": episodes} if episodes else {}
-            row = state_bytes(task, args.variant, **changes)
-            rows.append(row)
-            print(json.dumps(row), flush=True)
+            results.add(state_bytes(task, args.variant, **changes))
         if args.measure:
             for seeds in args.seeds:
-                row = measure_peak(task, args.variant, seeds)
-                rows.append(row)
-                print(json.dumps(row), flush=True)
-    bench_io.save(args.out, meta, rows)
+                results.add(measure_peak(task, args.variant, seeds))
     return 0
 
 

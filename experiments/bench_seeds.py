@@ -12,7 +12,6 @@ compile included; all five tasks x 5 seeds in under 15 minutes.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 
 import jax
@@ -63,15 +62,10 @@ def main(argv: list[str] | None = None) -> int:
         changes["num_envs"] = args.num_envs
     if args.total_steps:
         changes["total_env_steps"] = args.total_steps
-    meta = bench_io.run_meta()
-    print(json.dumps(meta), flush=True)
-    rows = []
+    results = bench_io.Results(args.out)
     for task in args.tasks:
         for seeds in args.seeds:
-            row = bench(task, args.variant, seeds, **changes)
-            rows.append(row)
-            print(json.dumps(row), flush=True)
-            bench_io.save(args.out, meta, rows)
+            results.add(bench(task, args.variant, seeds, **changes))
     return 0
 
 

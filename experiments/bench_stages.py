@@ -18,7 +18,6 @@ after a warm-up, on a state whose buffers have been filled by a few real trainin
 from __future__ import annotations
 
 import argparse
-import json
 import time
 
 import jax
@@ -95,14 +94,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default=None)
     args = parser.parse_args(argv)
     changes = {"num_envs": args.num_envs} if args.num_envs else {}
-    meta = bench_io.run_meta()
-    print(json.dumps(meta), flush=True)
-    rows = []
+    results = bench_io.Results(args.out)
     for seeds in args.seeds:
-        row = bench(args.task, args.variant, seeds, args.preset, **changes)
-        rows.append(row)
-        print(json.dumps(row), flush=True)
-        bench_io.save(args.out, meta, rows)
+        results.add(bench(args.task, args.variant, seeds, args.preset, **changes))
     return 0
 
 

@@ -14,7 +14,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import time
 
 import jax
@@ -190,14 +189,10 @@ def main(argv: list[str] | None = None) -> int:
             meta["matmul_f32_highest_flops"] = matmul_rate(jnp.float32)
         with jax.default_matmul_precision("default"):
             meta["matmul_f32_default_flops"] = matmul_rate(jnp.float32)
-    print(json.dumps(meta), flush=True)
-    rows = []
+    results = bench_io.Results(args.out, meta)
     for precision in args.precisions:
         for seeds in args.seeds:
-            r = bench_updates(seeds, precision, args.updates, args.batch, hidden)
-            rows.append(r)
-            print(json.dumps(r), flush=True)
-            bench_io.save(args.out, meta, rows)
+            results.add(bench_updates(seeds, precision, args.updates, args.batch, hidden))
     small = (
         {}
         if hidden == (512, 512, 512)
@@ -211,12 +206,11 @@ def main(argv: list[str] | None = None) -> int:
     for variant in args.variants:
         for precision in args.precisions:
             for seeds in args.train_seeds:
-                r = bench_training(
-                    seeds, precision, variant=variant, num_envs=args.num_envs, **small
+                results.add(
+                    bench_training(
+                        seeds, precision, variant=variant, num_envs=args.num_envs, **small
+                    )
                 )
-                rows.append(r)
-                print(json.dumps(r), flush=True)
-                bench_io.save(args.out, meta, rows)
     return 0
 
 

@@ -18,9 +18,9 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
+from piper_jax import optim
 from piper_jax.networks import MLP
 
-_ADAM = optax.scale_by_adam(b1=0.9, b2=0.999)
 REWARD_CLIP = 10.0  # |log D - log(1 - D)| at most this
 
 
@@ -43,7 +43,7 @@ class DiscSpec:
 
 def init(spec: DiscSpec, key: jax.Array) -> DiscState:
     params = spec.net.init(key, jnp.zeros((1, spec.in_size)))
-    return DiscState(params=params, opt=_ADAM.init(params))
+    return DiscState(params=params, opt=optim.init(params))
 
 
 def logits(spec: DiscSpec, params: Any, x: jax.Array) -> jax.Array:
@@ -74,8 +74,7 @@ def update(
     (_, metrics), grads = jax.value_and_grad(
         lambda p: loss(spec, p, expert, agent, key), has_aux=True
     )(state.params)
-    updates, opt = _ADAM.update(grads, state.opt, state.params)
-    params = jax.tree.map(lambda p, u: p - lr * u, state.params, updates)
+    params, opt = optim.step(state.params, grads, state.opt, lr)
     accuracy = 0.5 * (
         jnp.mean(logits(spec, state.params, expert) > 0)
         + jnp.mean(logits(spec, state.params, agent) < 0)

@@ -25,15 +25,12 @@ import dataclasses
 
 import jax
 import jax.numpy as jnp
-import optax
 from flax import struct
 
-from piper_jax import buffers
+from piper_jax import buffers, optim
 from piper_jax.buffers import BufferState
 from piper_jax.networks import RewardModel
-from piper_jax.preferences import bradley_terry_loss, pil_label
-
-_ADAM = optax.scale_by_adam(b1=0.9, b2=0.999)
+from piper_jax.preferences import accuracy, bradley_terry_loss, pil_label
 
 
 @struct.dataclass
@@ -94,7 +91,7 @@ def init(spec: PebbleSpec, key: jax.Array, example: LabelledPair) -> PebbleState
     params = jax.vmap(lambda k: spec.net.init(k, jnp.zeros((1, spec.in_size))))(keys)
     return PebbleState(
         params=params,
-        opt=jax.vmap(_ADAM.init)(params),
+        opt=jax.vmap(optim.init)(params),
         labels=buffers.init(example, spec.budget),
         feedback=jnp.int32(0),
     )
@@ -182,16 +179,12 @@ def update(
             return bradley_terry_loss(r1, r2, p.label), (r1, r2, p.label)
 
         (loss, (r1, r2, label)), grads = jax.value_and_grad(loss_fn, has_aux=True)(params)
-        updates, opt = _ADAM.update(grads, opt, params)
-        params = jax.tree.map(lambda w, u: w - lr * u, params, updates)
-        decided = label != 0.5
-        correct = ((r1 > r2) == (label == 1.0)) & decided
-        accuracy = correct.sum() / jnp.maximum(decided.sum(), 1)
-        return params, opt, loss, accuracy
+        params, opt = optim.step(params, grads, opt, lr)
+        return params, opt, loss, accuracy(r1, r2, label)
 
     keys = jax.random.split(key, spec.members)
-    params, opt, loss, accuracy = jax.vmap(member_step)(state.params, state.opt, keys)
-    return state.replace(params=params, opt=opt), {"loss": loss.mean(), "accuracy": accuracy.mean()}
+    params, opt, loss, acc = jax.vmap(member_step)(state.params, state.opt, keys)
+    return state.replace(params=params, opt=opt), {"loss": loss.mean(), "accuracy": acc.mean()}
 
 
 def reward(spec: PebbleSpec, params, x: jax.Array) -> jax.Array:

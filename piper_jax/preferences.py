@@ -20,14 +20,11 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
-import optax
 from flax import struct
 
-from piper_jax import buffers
+from piper_jax import buffers, optim
 from piper_jax.buffers import BufferState
 from piper_jax.networks import RewardModel
-
-_ADAM = optax.scale_by_adam(b1=0.9, b2=0.999)
 
 
 @struct.dataclass
@@ -78,7 +75,7 @@ class RewardSpec:
 
 def init(spec: RewardSpec, key: jax.Array) -> RewardState:
     params = spec.net.init(key, jnp.zeros((1, spec.in_size)))
-    return RewardState(params=params, target_params=params, opt=_ADAM.init(params))
+    return RewardState(params=params, target_params=params, opt=optim.init(params))
 
 
 def high_level_trajectories(
@@ -202,19 +199,24 @@ def update(
         return bradley_terry_loss(r1, r2, batch.label), (r1, r2)
 
     (loss, (r1, r2)), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.params)
-    updates, opt = _ADAM.update(grads, state.opt, state.params)
-    params = jax.tree.map(lambda p, u: p - lr * u, state.params, updates)
-    decided = batch.label != 0.5
-    correct = ((r1 > r2) == (batch.label == 1.0)) & decided
+    params, opt = optim.step(state.params, grads, state.opt, lr)
     metrics = {
         "loss": loss,
-        "accuracy": correct.sum() / jnp.maximum(decided.sum(), 1),
-        "ties": 1.0 - decided.mean(),
+        "accuracy": accuracy(r1, r2, batch.label),
+        "ties": (batch.label == 0.5).mean(),
         "label_agreement_sparse": (batch.label == batch.sparse_label).mean(),
         "alpha_term": batch.alpha_term.mean(),
         "pred_step_reward": 0.5 * (r1 + r2).mean() / batch.first.obs.shape[1],
     }
     return state.replace(params=params, opt=opt), metrics
+
+
+def accuracy(return_first: jax.Array, return_second: jax.Array, label: jax.Array) -> jax.Array:
+    """Share of the decided pairs (label 0 or 1) whose larger predicted return is the preferred
+    one; ties (0.5) are left out."""
+    decided = label != 0.5
+    correct = ((return_first > return_second) == (label == 1.0)) & decided
+    return correct.sum() / jnp.maximum(decided.sum(), 1)
 
 
 def polyak_update(state: RewardState, polyak: jax.Array) -> RewardState:

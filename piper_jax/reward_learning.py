@@ -9,10 +9,10 @@ episodes and r_hat(s_t, g*, a_t) replaces the flat agent's sparse reward.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Callable
 
 import jax
-import jax.numpy as jnp
 
 import envs_mjx
 from piper_jax import preferences, sac
@@ -55,12 +55,7 @@ def make_reward_learner(
     )
 
     def inputs_fn(normalizer):
-        def fn(obs, goal, action):
-            return jnp.concatenate(
-                [sac.preprocess(level_spec, normalizer, obs, goal), action], axis=-1
-            )
-
-        return fn
+        return functools.partial(sac.preprocess_with_action, level_spec, normalizer)
 
     def to_trajectories(buf: BufferState):
         if hierarchical:

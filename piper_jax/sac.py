@@ -13,9 +13,9 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
-import optax
 from flax import struct
 
+from piper_jax import optim
 from piper_jax.networks import Actor, TwinCritic, sample_tanh_gaussian
 from piper_jax.normalizer import Normalizer
 
@@ -86,15 +86,6 @@ class SACSpec:
         return self.obs_size + self.goal_size
 
 
-_ADAM = optax.scale_by_adam(b1=0.9, b2=0.999)
-
-
-def _apply_adam(params, grads, opt_state, lr):
-    updates, opt_state = _ADAM.update(grads, opt_state, params)
-    params = jax.tree.map(lambda p, u: p - lr * u, params, updates)
-    return params, opt_state
-
-
 def init(spec: SACSpec, key: jax.Array, entropy_coef: jax.Array) -> SACState:
     """Fresh parameters (target critic = critic), optimiser states and an empty normaliser."""
     k_actor, k_critic = jax.random.split(key)
@@ -107,10 +98,10 @@ def init(spec: SACSpec, key: jax.Array, entropy_coef: jax.Array) -> SACState:
         actor=actor,
         critic=critic,
         target_critic=critic,
-        actor_opt=_ADAM.init(actor),
-        critic_opt=_ADAM.init(critic),
+        actor_opt=optim.init(actor),
+        critic_opt=optim.init(critic),
         log_alpha=log_alpha,
-        alpha_opt=_ADAM.init(log_alpha),
+        alpha_opt=optim.init(log_alpha),
         normalizer=Normalizer.create(spec.in_size),
     )
 
@@ -119,6 +110,14 @@ def preprocess(spec: SACSpec, normalizer: Normalizer, obs: jax.Array, goal: jax.
     """Network input: clipped raw [obs, goal], normalised by the running statistics."""
     x = jnp.clip(jnp.concatenate([obs, goal], axis=-1), -spec.obs_clip, spec.obs_clip)
     return normalizer.normalize(x, spec.norm_eps, spec.norm_clip)
+
+
+def preprocess_with_action(
+    spec: SACSpec, normalizer: Normalizer, obs: jax.Array, goal: jax.Array, action: jax.Array
+) -> jax.Array:
+    """Input of a model of (s, g, a) that reads a level's normaliser: reward models and DAC's
+    discriminator."""
+    return jnp.concatenate([preprocess(spec, normalizer, obs, goal), action], axis=-1)
 
 
 def act(
@@ -211,7 +210,7 @@ def update(
     (_, c_metrics), c_grads = jax.value_and_grad(
         lambda p: critic_loss(spec, p, state, batch, alpha, k_critic), has_aux=True
     )(state.critic)
-    critic, critic_opt = _apply_adam(state.critic, c_grads, state.critic_opt, hp.critic_lr)
+    critic, critic_opt = optim.step(state.critic, c_grads, state.critic_opt, hp.critic_lr)
     state = state.replace(critic=critic, critic_opt=critic_opt)
     (_, a_metrics), a_grads = jax.value_and_grad(
         lambda p: actor_loss(
@@ -228,13 +227,13 @@ def update(
         ),
         has_aux=True,
     )(state.actor)
-    actor, actor_opt = _apply_adam(state.actor, a_grads, state.actor_opt, hp.actor_lr)
+    actor, actor_opt = optim.step(state.actor, a_grads, state.actor_opt, hp.actor_lr)
     state = state.replace(actor=actor, actor_opt=actor_opt)
     logp = a_metrics.pop("logp")
     if spec.auto_entropy:
         target_entropy = -float(spec.action_size)
         grad = -(jax.lax.stop_gradient(logp) + target_entropy)  # d/dlog_alpha of the loss
-        log_alpha, alpha_opt = _apply_adam(state.log_alpha, grad, state.alpha_opt, hp.actor_lr)
+        log_alpha, alpha_opt = optim.step(state.log_alpha, grad, state.alpha_opt, hp.actor_lr)
         state = state.replace(log_alpha=log_alpha, alpha_opt=alpha_opt)
     return state, {**c_metrics, **a_metrics, "alpha": alpha}
 

@@ -53,12 +53,13 @@ class TrainState:
 @dataclasses.dataclass(frozen=True)
 class TrainerParts:
     """The pieces one training step is made of, for drivers other than the fused scan (the
-    host-loop and stage benchmarks): insert episodes, one reward-model step (PIPER variants and
-    RFLAT; DAC's discriminator and PEBBLE's sessions are not exposed), one gradient step of both
-    levels, the target update; and how many steps of each."""
+    host-loop and stage benchmarks): insert episodes, one reward-model step and its target
+    update (PIPER variants and RFLAT; DAC's discriminator and PEBBLE's sessions are not exposed),
+    one gradient step of both levels, their target update; and how many steps of each."""
 
     insert: Callable[[TrainState, hierarchy.Episode], TrainState]
     reward_step: Callable[[TrainState, jax.Array], tuple[TrainState, dict]] | None
+    reward_polyak: Callable[[TrainState], TrainState] | None
     grad_step: Callable[[TrainState, jax.Array], tuple[TrainState, dict]]
     polyak: Callable[[TrainState], TrainState]
     grad_steps: int
@@ -256,19 +257,16 @@ def make_train(config: TrainConfig) -> Trainer:
         example = pebble_lib.LabelledPair(obs, goal, act, obs, goal, act, jnp.float32(0.0))
         return pebble_lib.init(pebble_spec, key, example)
 
-    def _pebble_inputs(state: TrainState):
-        def fn(obs, goal, action):
-            x = sac.preprocess(low_spec, state.low.normalizer, obs, goal)
-            return jnp.concatenate([x, action], axis=-1)
-
-        return fn
+    def _low_inputs(state: TrainState) -> Callable[[jax.Array, jax.Array, jax.Array], jax.Array]:
+        """(obs, goal, action) -> the input of a low-level (s, g, a) model (PEBBLE, DAC)."""
+        return functools.partial(sac.preprocess_with_action, low_spec, state.low.normalizer)
 
     def _pebble_reward(state: TrainState, batch: sac.Transition) -> jax.Array:
         """Ensemble-mean r_hat, or the state-entropy reward during unsupervised pre-training."""
         learned = pebble_lib.reward(
             pebble_spec,
             state.pebble.params,
-            _pebble_inputs(state)(batch.obs, batch.goal, batch.action),
+            _low_inputs(state)(batch.obs, batch.goal, batch.action),
         )
         if not config.pebble_unsup_steps:
             return learned
@@ -298,7 +296,7 @@ def make_train(config: TrainConfig) -> Trainer:
         model after every round of feedback, not once the budget is spent)."""
         k_query, k_update = jax.random.split(key)
         ps = state.pebble
-        inputs = _pebble_inputs(state)
+        inputs = _low_inputs(state)
         due = (
             (state.step >= config.pebble_unsup_steps)
             & (state.step % config.pebble_query_every == 0)
@@ -421,8 +419,7 @@ def make_train(config: TrainConfig) -> Trainer:
         return batch
 
     def _disc_inputs(state: TrainState, batch: sac.Transition) -> jax.Array:
-        x = sac.preprocess(low_spec, state.low.normalizer, batch.obs, batch.goal)
-        return jnp.concatenate([x, batch.action], axis=-1)
+        return _low_inputs(state)(batch.obs, batch.goal, batch.action)
 
     def _disc_reward(state: TrainState, batch: sac.Transition) -> jax.Array:
         return discriminator.reward(disc_spec, state.disc, _disc_inputs(state, batch))
@@ -447,9 +444,15 @@ def make_train(config: TrainConfig) -> Trainer:
         level = state.high if high_spec is not None else state.low
         buf = state.high_buffer if high_spec is not None else state.low_buffer
         reward, metrics = learner.update(state.reward, key, buf, state.low, level, state.hparams)
+        state = state.replace(reward=reward)
         if config.polyak_every == "grad":
-            reward = preferences.polyak_update(reward, state.hparams.reward_polyak)
-        return state.replace(reward=reward), {f"reward/{m}": v for m, v in metrics.items()}
+            state = _reward_polyak(state)
+        return state, {f"reward/{m}": v for m, v in metrics.items()}
+
+    def _reward_polyak(state: TrainState) -> TrainState:
+        """The reward model's target update (same convention as the critics')."""
+        reward = preferences.polyak_update(state.reward, state.hparams.reward_polyak)
+        return state.replace(reward=reward)
 
     def _polyak(state: TrainState) -> TrainState:
         p = state.hparams.polyak
@@ -491,8 +494,7 @@ def make_train(config: TrainConfig) -> Trainer:
                 reward_step, state, jax.random.split(k_reward, reward_steps)
             )
             if config.polyak_every == "step":
-                reward = preferences.polyak_update(state.reward, state.hparams.reward_polyak)
-                state = state.replace(reward=reward)
+                state = _reward_polyak(state)
         state, metrics = jax.lax.scan(grad_step, state, jax.random.split(k_grad, grad_steps))
         if config.polyak_every == "step":
             state = _polyak(state)
@@ -542,6 +544,7 @@ def make_train(config: TrainConfig) -> Trainer:
         parts=TrainerParts(
             insert=p(insert),
             reward_step=p(reward_step) if learner is not None else None,
+            reward_polyak=p(_reward_polyak) if learner is not None else None,
             grad_step=p(grad_step),
             polyak=p(_polyak),
             grad_steps=grad_steps,

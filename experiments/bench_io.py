@@ -5,6 +5,7 @@ from __future__ import annotations
 import datetime
 import json
 import os
+import time
 
 import jax
 
@@ -17,6 +18,17 @@ def run_meta() -> dict:
         "device": getattr(dev, "device_kind", dev.platform),
         "jax": jax.__version__,
     }
+
+
+def best_time(fn, *args, repeats: int = 3) -> float:
+    """Best wall time of `fn(*args)` over `repeats` runs after one warm-up, results awaited."""
+    jax.block_until_ready(fn(*args))
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        best = min(best, time.perf_counter() - t0)
+    return best
 
 
 class Results:

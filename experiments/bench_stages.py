@@ -18,22 +18,11 @@ after a warm-up, on a state whose buffers have been filled by a few real trainin
 from __future__ import annotations
 
 import argparse
-import time
 
 import jax
 
 import piper_jax as pj
 from experiments import bench_io
-
-
-def _best(fn, *args, repeats: int = 3) -> float:
-    jax.block_until_ready(fn(*args))
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn(*args))
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def bench(task: str, variant: str, seeds: int, preset: str, **changes) -> dict:
@@ -63,13 +52,13 @@ def bench(task: str, variant: str, seeds: int, preset: str, **changes) -> dict:
         return jax.jit(jax.vmap(run))
 
     times = {
-        "rollout": _best(episodes, state),
-        "insert": _best(jax.jit(jax.vmap(parts.insert)), state, ep),
-        "sac": _best(scan_of(parts.grad_step, parts.grad_steps), state),
-        "step": _best(step, state),
+        "rollout": bench_io.best_time(episodes, state),
+        "insert": bench_io.best_time(jax.jit(jax.vmap(parts.insert)), state, ep),
+        "sac": bench_io.best_time(scan_of(parts.grad_step, parts.grad_steps), state),
+        "step": bench_io.best_time(step, state),
     }
     if parts.reward_step is not None:
-        times["reward"] = _best(scan_of(parts.reward_step, parts.reward_steps), state)
+        times["reward"] = bench_io.best_time(scan_of(parts.reward_step, parts.reward_steps), state)
     parts_sum = sum(v for k, v in times.items() if k != "step")
     return {
         "bench": "stages",

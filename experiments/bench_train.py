@@ -29,13 +29,7 @@ def _timed(fn, *args, repeats: int = 3) -> tuple[float, float, object]:
     t0 = time.perf_counter()
     compiled = jax.jit(fn).lower(*args).compile()
     compile_s = time.perf_counter() - t0
-    jax.block_until_ready(compiled(*args))
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(compiled(*args))
-        best = min(best, time.perf_counter() - t0)
-    return compile_s, best, compiled
+    return compile_s, bench_io.best_time(compiled, *args, repeats=repeats), compiled
 
 
 def _flops(compiled) -> float | None:

@@ -168,6 +168,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 8, 64])
     parser.add_argument("--train-seeds", type=int, nargs="+", default=[1, 8, 64])
     parser.add_argument("--precisions", nargs="+", default=["highest", "default", "bf16"])
+    parser.add_argument(
+        "--train-precisions",
+        nargs="+",
+        default=None,
+        help="training-step rows; default: --precisions",
+    )
     parser.add_argument("--variants", nargs="+", default=["piper", "hier"])
     parser.add_argument("--num-envs", type=int, default=1, help="envs per seed in training")
     parser.add_argument("--hidden", type=int, nargs="+", default=[512, 512, 512])
@@ -198,7 +204,7 @@ def main(argv: list[str] | None = None) -> int:
         }
     )
     for variant in args.variants:
-        for precision in args.precisions:
+        for precision in args.train_precisions or args.precisions:
             for seeds in args.train_seeds:
                 results.add(
                     bench_training(

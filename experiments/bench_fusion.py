@@ -125,7 +125,7 @@ def bench(task: str, variant: str, steps: int, preset: str, **changes) -> dict:
     make = pj.quick_config if preset == "quick" else pj.task_config
     cfg = make(task, variant, **changes)
     trainer = pj.make_train(cfg)
-    hp = pj.default_hparams(task, variant)
+    hp = pj.default_hparams(task, variant, cfg)
     state = jax.jit(trainer.init)(jax.random.PRNGKey(0), hp)
     env_steps = steps * cfg.num_envs * trainer.env.horizon
 

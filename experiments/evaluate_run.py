@@ -20,7 +20,7 @@ def load_latest(out: str, **config_changes) -> tuple[pj.Trainer, pj.TrainState, 
     cfg = run_dir.config_from_json(record["config"]).with_overrides(**config_changes)
     trainer = pj.make_train(cfg)
     members = [tuple(m) for m in record["members"]]
-    hp = pj.stack_hparams([pj.default_hparams(cfg.task, v) for v, _ in members])
+    hp = pj.stack_hparams([pj.default_hparams(cfg.task, v, cfg) for v, _ in members])
     keys = jnp.stack([jax.random.PRNGKey(s) for _, s in members])
     like = jax.jit(jax.vmap(trainer.init))(keys, hp)
     ckpt = run_dir.Checkpoints(out)

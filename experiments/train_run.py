@@ -73,7 +73,7 @@ def build_config(args) -> tuple[pj.TrainConfig, dict[str, float]]:
             per_step = cfg.num_envs * _horizon(cfg)
             cfg = cfg.with_overrides(steps_per_chunk=max(1, args.eval_every // per_step))
         cfg.validate()
-        pj.default_hparams(args.task, **hp_changes)
+        pj.default_hparams(args.task, config=cfg, **hp_changes)
     except (ValueError, TypeError) as err:
         raise UsageError(str(err)) from None
     return cfg, hp_changes
@@ -164,7 +164,7 @@ class Run:
 def _hparams(cfg: pj.TrainConfig, changes: dict, members: list[tuple[str, int]]) -> pj.HParams:
     """Stacked hparams, one per member: each member's variant defaults, then `changes`."""
     return pj.stack_hparams(
-        [pj.default_hparams(cfg.task, variant, **changes) for variant, _ in members]
+        [pj.default_hparams(cfg.task, variant, cfg, **changes) for variant, _ in members]
     )
 
 
@@ -311,6 +311,7 @@ def loop(r: Run, state: pj.TrainState, start_chunk: int) -> int:
     writers = _tensorboard_writers(r) if r.tensorboard else None
     start = time.perf_counter()
     chunk = start_chunk
+    warned: set = set()
     try:
         while chunk < trainer.num_chunks:
             t_chunk = time.perf_counter()
@@ -329,6 +330,7 @@ def loop(r: Run, state: pj.TrainState, start_chunk: int) -> int:
                 return 1
             state, chunk = new_state, chunk + 1
             run_dir.append_metrics(r.out, rows)
+            _warn_saturated(rows, warned)
             if writers:
                 for writer, row in zip(writers, rows, strict=True):
                     scalars = {k: v for k, v in row.items() if isinstance(v, float)}
@@ -354,6 +356,25 @@ def loop(r: Run, state: pj.TrainState, start_chunk: int) -> int:
     plots.success_plot([r.out], plot, title=f"{cfg.task}")
     print(f"wrote {os.path.join(r.out, run_dir.METRICS)} and {plot}")
     return 0
+
+
+SATURATION_WARNING = 0.9
+
+
+def _warn_saturated(rows: list[dict], warned: set) -> None:
+    """Warn once per member whose reward model has collapsed into the tanh's flat tails."""
+    for row in rows:
+        member = (row["variant"], row["seed"])
+        if row.get("reward_saturated", 0.0) > SATURATION_WARNING and member not in warned:
+            warned.add(member)
+            print(
+                f"piper-jax: warning: the reward model of (variant, seed) {member} predicts "
+                f"|r_hat| > 0.99 for {row['reward_saturated']:.0%} of its inputs at env step "
+                f"{row['env_steps']}: its gradient vanishes there; a smaller reward_lr "
+                "(--set reward_lr=...) usually avoids this",
+                file=sys.stderr,
+                flush=True,
+            )
 
 
 def _nonfinite_members(state: pj.TrainState, rows: list[dict], members: list) -> list[tuple]:

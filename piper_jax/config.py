@@ -245,13 +245,37 @@ VARIANT_HPARAMS: dict[str, dict[str, float]] = {
 }
 
 
-def default_hparams(task: str = "maze", variant: str = "piper", **overrides: float) -> HParams:
-    """The paper's hyper-parameters for `task` and `variant`, with `overrides` applied."""
+# The reward model's learning rate by its width. The paper gives none and the release reuses the
+# critics' 1e-3. Measured on maze (random layouts, CPU and H200, 2026-12-13): at 3 x 512 Adam at
+# 1e-3 drives the tanh output into saturation within the first 36k env steps (every prediction
+# +-1, loss ln 2 or far above, preference accuracy 0.50 for the whole run), while 1e-4 reaches
+# 0.78-0.84 accuracy by 90k; at 2 x 64 1e-3 learns (0.71 at 90k, 0.91 at 675k) and 1e-4 is slow.
+WIDE_REWARD_LR, NARROW_REWARD_LR, NARROW_REWARD_WIDTH = 1e-4, 1e-3, 128
+
+
+def reward_lr_for(reward_hidden: tuple[int, ...]) -> float:
+    """The default reward-model learning rate for hidden widths `reward_hidden`."""
+    narrow = max(reward_hidden, default=0) <= NARROW_REWARD_WIDTH
+    return NARROW_REWARD_LR if narrow else WIDE_REWARD_LR
+
+
+def default_hparams(
+    task: str = "maze",
+    variant: str = "piper",
+    config: TrainConfig | None = None,
+    **overrides: float,
+) -> HParams:
+    """The paper's hyper-parameters for `task` and `variant`, with `overrides` applied.
+
+    `config` sets what depends on network sizes (the reward model's learning rate); without it
+    the paper's 3 x 512 networks are assumed.
+    """
     preset = TASK_PRESETS.get(task, {})
+    reward_hidden = tuple(config.reward_hidden) if config is not None else (512, 512, 512)
     values = {
         "actor_lr": 1e-3,
         "critic_lr": 1e-3,
-        "reward_lr": 1e-3,
+        "reward_lr": reward_lr_for(reward_hidden),
         "entropy_coef": 0.05,
         "polyak": 0.8,
         "reward_polyak": 0.8,

@@ -170,9 +170,16 @@ def predicted_return(
     spec: RewardSpec, params: Any, inputs_fn: Callable, traj: Trajectories, goal: jax.Array
 ) -> jax.Array:
     """Sum over a segment of r_hat(s_i, goal, a_i), `[P]`."""
+    return step_rewards(spec, params, inputs_fn, traj, goal).sum(-1)
+
+
+def step_rewards(
+    spec: RewardSpec, params: Any, inputs_fn: Callable, traj: Trajectories, goal: jax.Array
+) -> jax.Array:
+    """r_hat(s_i, goal, a_i) at every step of each segment, `[P, L]`."""
     g = jnp.broadcast_to(goal[:, None, :], (*traj.obs.shape[:2], goal.shape[-1]))
     x = inputs_fn(traj.obs, g, traj.action)
-    return spec.net.apply(params, x).sum(-1)
+    return spec.net.apply(params, x)
 
 
 def bradley_terry_loss(
@@ -194,11 +201,14 @@ def update(
     """One gradient step of the reward model on a labelled batch."""
 
     def loss_fn(params):
-        r1 = predicted_return(spec, params, inputs_fn, batch.first, batch.goal)
-        r2 = predicted_return(spec, params, inputs_fn, batch.second, batch.goal)
-        return bradley_terry_loss(r1, r2, batch.label), (r1, r2)
+        steps1 = step_rewards(spec, params, inputs_fn, batch.first, batch.goal)
+        steps2 = step_rewards(spec, params, inputs_fn, batch.second, batch.goal)
+        r1, r2 = steps1.sum(-1), steps2.sum(-1)
+        return bradley_terry_loss(r1, r2, batch.label), (r1, r2, steps1, steps2)
 
-    (loss, (r1, r2)), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.params)
+    (loss, (r1, r2, steps1, steps2)), grads = jax.value_and_grad(loss_fn, has_aux=True)(
+        state.params
+    )
     params, opt = optim.step(state.params, grads, state.opt, lr)
     metrics = {
         "loss": loss,
@@ -207,8 +217,16 @@ def update(
         "label_agreement_sparse": (batch.label == batch.sparse_label).mean(),
         "alpha_term": batch.alpha_term.mean(),
         "pred_step_reward": 0.5 * (r1 + r2).mean() / batch.first.obs.shape[1],
+        # share of predictions in the tanh's flat tails, where the gradient vanishes: near 1
+        # means the model has collapsed (a learning rate too large for its width)
+        "saturated": 0.5 * (saturated(steps1) + saturated(steps2)),
     }
     return state.replace(params=params, opt=opt), metrics
+
+
+def saturated(rewards: jax.Array, level: float = 0.99) -> jax.Array:
+    """Share of predicted step rewards with |r_hat| > `level` (tanh output in (-1, 1))."""
+    return (jnp.abs(rewards) > level).mean()
 
 
 def accuracy(return_first: jax.Array, return_second: jax.Array, label: jax.Array) -> jax.Array:

@@ -295,3 +295,18 @@ def test_bench_envs_writes_its_table(tmp_path):
     (row,) = data["rows"]
     assert row["task"] == "maze" and row["batch"] == 2 and row["env_steps_per_s"] > 0
     assert row["peer_c"] > 0 and row["finite"] and data["meta"]["backend"] == "cpu"
+
+
+def test_collapsed_reward_model_is_warned_once(capsys):
+    from experiments.train_run import _warn_saturated
+
+    warned: set = set()
+    rows = [
+        {"variant": "piper", "seed": 0, "env_steps": 10, "reward_saturated": 0.97},
+        {"variant": "piper", "seed": 1, "env_steps": 10, "reward_saturated": 0.20},
+        {"variant": "hier", "seed": 0, "env_steps": 10},
+    ]
+    _warn_saturated(rows, warned)
+    _warn_saturated(rows, warned)
+    err = capsys.readouterr().err
+    assert err.count("warning") == 1 and "('piper', 0)" in err and "reward_lr" in err

@@ -122,6 +122,23 @@ def test_reward_model_learns_a_known_preference():
     )(state)
     assert float(metrics["accuracy"][-50:].mean()) > 0.9
     assert float(metrics["loss"][-50:].mean()) < float(metrics["loss"][:10].mean())
+    assert float(metrics["saturated"][-50:].mean()) < 0.5
+
+
+def test_saturated_counts_the_flat_tails():
+    r = jnp.array([[0.999, -0.995, 0.5, 0.0]])
+    assert float(preferences.saturated(r)) == 0.5
+
+
+def test_reward_lr_follows_the_reward_model_width():
+    """1e-4 for the paper's 3 x 512 (1e-3 collapsed there), 1e-3 for narrow quick models."""
+    paper = pj.task_config("maze", "piper")
+    quick = pj.quick_config("maze", "piper")
+    assert float(pj.default_hparams("maze", "piper", paper).reward_lr) == pytest.approx(1e-4)
+    assert float(pj.default_hparams("maze", "piper").reward_lr) == pytest.approx(1e-4)
+    assert float(pj.default_hparams("maze", "piper", quick).reward_lr) == pytest.approx(1e-3)
+    hp = pj.default_hparams("maze", "piper", quick, reward_lr=5e-4)
+    assert float(hp.reward_lr) == pytest.approx(5e-4)
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,8 @@
 #   memory -> experiments/bench_memory.py (state bytes per seed; --measure for the peak)
 #   reproduce TASK "VARIANTS" -> piper-jax sweep at the paper's preset, then piper-jax report
 #   evidence -> piper-jax sweep of PIPER and HIER on maze (paper preset, 5 seeds), the two in
-#               parallel (two processes), bringing back metrics, configs and the plot (not checkpoints)
+#               parallel (two processes), bringing back metrics, configs and the plot (not checkpoints);
+#               EVIDENCE_VARIANTS="piper" runs only those (each its own process)
 # Usage on the device machine: bash experiments/gpu_bench.sh MODE [extra args]
 set -uo pipefail
 what=${1:-envs}; shift || true
@@ -27,8 +28,10 @@ case "$what" in
   evidence)
     # PIPER and HIER side by side on one card (two processes, so both get curves even if the
     # call's time runs out); metrics are written after every evaluation, so a cut run keeps them.
-    for v in piper hier; do
-      XLA_PYTHON_CLIENT_MEM_FRACTION=0.45 timeout "${EVIDENCE_TIMEOUT:-420}" \
+    variants=${EVIDENCE_VARIANTS:-piper hier}
+    share=$(python3 -c "print(round(0.9 / len('$variants'.split()), 2))")
+    for v in $variants; do
+      XLA_PYTHON_CLIENT_MEM_FRACTION=$share timeout "${EVIDENCE_TIMEOUT:-420}" \
         python3 -m experiments sweep --tasks maze --variants "$v" --seeds 0 1 2 3 4 \
         --preset paper --num-envs 16 --eval-every 36000 --eval-episodes 50 \
         --checkpoint-every 1000000000 --out "/tmp/evidence_$v" "$@" >"$out/evidence_$v.log" 2>&1 &
@@ -37,8 +40,8 @@ case "$what" in
     for d in /tmp/evidence_*/maze/*; do
       v=$(basename "$d"); cp "$d/metrics.jsonl" "$out/metrics_$v.jsonl"; cp "$d/config.json" "$out/config_$v.json"
     done
-    python3 -m experiments plot /tmp/evidence_piper /tmp/evidence_hier --out "$out/maze_success.png" \
-      --title "maze, PIPER vs HIER ($(nvidia-smi --query-gpu=name --format=csv,noheader | head -1))"
+    python3 -m experiments plot /tmp/evidence_* --out "$out/maze_success.png" \
+      --title "maze, ${variants// / vs } ($(nvidia-smi --query-gpu=name --format=csv,noheader | head -1))"
     ;;
   reproduce)
     # bash experiments/gpu_bench.sh reproduce TASK "VARIANT ..." [sweep options]: the paper's

@@ -214,8 +214,9 @@ def run(args) -> int:
     if args.preset == "quick":
         print(
             f"quick preset: small networks {cfg.hidden}, batch {cfg.low_batch_size}, "
-            f"{cfg.num_envs} envs/seed, {cfg.updates_per_episode} updates/episode, easy env "
-            f"{dict(cfg.env_overrides)} (the paper: 3 x 512, batch 1024; use --preset paper)"
+            f"{cfg.num_envs} envs/seed, {cfg.updates_per_episode} updates/episode, env settings "
+            f"{dict(cfg.env_overrides) or 'as the paper'} (the paper: 3 x 512, batch 1024; "
+            "use --preset paper)"
         )
     r = Run(
         out,

@@ -9,6 +9,8 @@ import time
 
 import jax
 
+import piper_jax as pj
+
 
 def run_meta() -> dict:
     """Date, device kind and jax version of this run."""
@@ -18,6 +20,12 @@ def run_meta() -> dict:
         "device": getattr(dev, "device_kind", dev.platform),
         "jax": jax.__version__,
     }
+
+
+def seed_batch(cfg: pj.TrainConfig, seeds: int) -> tuple[jax.Array, pj.HParams]:
+    """Keys and stacked default hparams for `seeds` vmapped copies of `cfg`'s run."""
+    hp = pj.stack_hparams([pj.default_hparams(cfg.task, cfg.variant, cfg)] * seeds)
+    return jax.random.split(jax.random.PRNGKey(0), seeds), hp
 
 
 def best_time(fn, *args, repeats: int = 3) -> float:

@@ -27,8 +27,11 @@ def _nbytes(tree) -> int:
 
 def state_bytes(task: str, variant: str, **changes) -> dict:
     """Bytes per seed of each part of the training state."""
-    trainer = pj.make_train(pj.task_config(task, variant, **changes))
-    shape = jax.eval_shape(trainer.init, jax.random.PRNGKey(0), pj.default_hparams(task, variant))
+    cfg = pj.task_config(task, variant, **changes)
+    trainer = pj.make_train(cfg)
+    shape = jax.eval_shape(
+        trainer.init, jax.random.PRNGKey(0), pj.default_hparams(task, variant, cfg)
+    )
     parts = {c: _nbytes(getattr(shape, c)) for c in COMPONENTS if getattr(shape, c) is not None}
     buffers = sum(v for k, v in parts.items() if k.endswith("buffer"))
     total = _nbytes(shape)
@@ -46,9 +49,9 @@ def state_bytes(task: str, variant: str, **changes) -> dict:
 
 def measure_peak(task: str, variant: str, seeds: int, **changes) -> dict:
     """Peak device bytes after init and one chunk of `seeds` vmapped seeds (GPU only)."""
-    trainer = pj.make_train(pj.task_config(task, variant, steps_per_chunk=1, **changes))
-    hp = pj.stack_hparams([pj.default_hparams(task, variant)] * seeds)
-    keys = jax.random.split(jax.random.PRNGKey(0), seeds)
+    cfg = pj.task_config(task, variant, steps_per_chunk=1, **changes)
+    trainer = pj.make_train(cfg)
+    keys, hp = bench_io.seed_batch(cfg, seeds)
     state = jax.jit(jax.vmap(trainer.init))(keys, hp)
     state, _ = jax.block_until_ready(jax.jit(jax.vmap(trainer.run_chunk))(state))
     stats = jax.devices()[0].memory_stats() or {}

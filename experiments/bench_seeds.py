@@ -25,8 +25,7 @@ def bench(task: str, variant: str, seeds: int, **changes) -> dict:
     """Wall time, compile time and seed-env-steps/s of one whole vmapped run."""
     cfg = pj.task_config(task, variant, **changes)
     trainer = pj.make_train(cfg)
-    hp = pj.stack_hparams([pj.default_hparams(task, variant, cfg)] * seeds)
-    keys = jax.random.split(jax.random.PRNGKey(0), seeds)
+    keys, hp = bench_io.seed_batch(cfg, seeds)
     t0 = time.perf_counter()
     compiled = jax.jit(jax.vmap(trainer.train)).lower(keys, hp).compile()
     compile_s = time.perf_counter() - t0

@@ -29,8 +29,7 @@ def bench(task: str, variant: str, seeds: int, preset: str, **changes) -> dict:
     make = pj.quick_config if preset == "quick" else pj.task_config
     trainer = pj.make_train(make(task, variant, **changes))
     parts, cfg = trainer.parts, trainer.config
-    hp = pj.stack_hparams([pj.default_hparams(task, variant, cfg)] * seeds)
-    keys = jax.random.split(jax.random.PRNGKey(0), seeds)
+    keys, hp = bench_io.seed_batch(cfg, seeds)
     state = jax.jit(jax.vmap(trainer.init))(keys, hp)
     step = jax.jit(jax.vmap(trainer.train_step))
     for _ in range(2):  # fill the buffers so that sampling reads real episodes

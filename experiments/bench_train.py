@@ -136,8 +136,7 @@ def bench_training(
         "maze", variant, steps_per_chunk=chunk_steps, total_env_steps=10**6, **changes
     )
     trainer = pj.make_train(cfg)
-    hp = pj.stack_hparams([pj.default_hparams("maze", variant, cfg)] * seeds)
-    keys = jax.random.split(jax.random.PRNGKey(0), seeds)
+    keys, hp = bench_io.seed_batch(cfg, seeds)
     # the config carries the precision into every traced function
     state = jax.jit(jax.vmap(trainer.init))(keys, hp)
     t0 = time.perf_counter()

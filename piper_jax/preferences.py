@@ -166,13 +166,6 @@ def label_pairs(
     return label, pil_label(s1, s2), 0.5 * (jnp.abs(v1) + jnp.abs(v2))
 
 
-def predicted_return(
-    spec: RewardSpec, params: Any, inputs_fn: Callable, traj: Trajectories, goal: jax.Array
-) -> jax.Array:
-    """Sum over a segment of r_hat(s_i, goal, a_i), `[P]`."""
-    return step_rewards(spec, params, inputs_fn, traj, goal).sum(-1)
-
-
 def step_rewards(
     spec: RewardSpec, params: Any, inputs_fn: Callable, traj: Trajectories, goal: jax.Array
 ) -> jax.Array:

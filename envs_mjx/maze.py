@@ -47,6 +47,10 @@ class MazeConfig(EnvConfig):
     layout: str = "random"  # "random" (new maze every reset), "fixed" (key 0), "open" (no walls)
     goal_radius_cells: int = 0  # > 0: goal within this Chebyshev distance of the start cell
     action_scale: float = 0.05  # metres of target offset per unit action, per control step
+    # Constraint solver budget per physics step. On a GPU each solver iteration is a loop step
+    # that waits on the device, so at small batch these set the step's latency.
+    solver_iterations: int = 4
+    ls_iterations: int = 8
 
 
 def _mjcf(cfg: MazeConfig) -> str:
@@ -68,7 +72,7 @@ def _mjcf(cfg: MazeConfig) -> str:
     return f"""
 <mujoco model="maze">
   <option timestep="{cfg.physics_dt}" integrator="Euler" solver="Newton" cone="pyramidal"
-          iterations="4" ls_iterations="8">
+          iterations="{cfg.solver_iterations}" ls_iterations="{cfg.ls_iterations}">
     <flag eulerdamp="disable"/>
   </option>
   <worldbody>

@@ -14,6 +14,7 @@ available, `mujoco.rollout` over a batch with threads.
 from __future__ import annotations
 
 import argparse
+import ast
 import json
 import os
 import platform
@@ -118,6 +119,17 @@ def bench_mujoco_rollout(env: envs_mjx.Env, batch: int, steps: int, threads: int
     }
 
 
+def _parse_override(item: str) -> tuple[str, object]:
+    """`key=value` -> (key, value as a Python literal where it parses as one)."""
+    key, sep, text = item.partition("=")
+    if not sep:
+        raise SystemExit(f"--env-set expects key=value, got {item!r}")
+    try:
+        return key, ast.literal_eval(text)
+    except (ValueError, SyntaxError):
+        return key, text
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="piper-jax bench", description=__doc__)
     parser.add_argument("--tasks", nargs="+", default=list(envs_mjx.TASKS))
@@ -126,7 +138,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--peer-steps", type=int, default=2000)
     parser.add_argument("--threads", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--out", default=None, help="JSON file for the raw numbers")
+    parser.add_argument(
+        "--env-set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="env config override for every task, e.g. solver_iterations=1 (repeatable)",
+    )
+    parser.add_argument("--no-peers", action="store_true", help="skip the CPU MuJoCo peers")
     args = parser.parse_args(argv)
+    overrides = dict(_parse_override(item) for item in args.env_set)
     backend = jax.default_backend()
     batches = args.batches or ([1, 1024, 4096, 16384] if backend == "gpu" else [1, 4, 16, 64])
     meta = {
@@ -139,23 +160,29 @@ def main(argv: list[str] | None = None) -> int:
     results = bench_io.Results(args.out, meta)
 
     for task in args.tasks:
-        env = envs_mjx.make(task)
-        peer = bench_mujoco_c(env, args.peer_steps)
-        peer_rollout = bench_mujoco_rollout(env, 64, 200, args.threads)
-        print(f"{task}: {peer['peer']}: {peer['env_steps_per_s']:.0f} env steps/s", flush=True)
-        if peer_rollout:
-            print(f"{task}: {json.dumps(peer_rollout)}", flush=True)
+        env = envs_mjx.make(task, **overrides)
+        peer, peer_rollout = None, None
+        if not args.no_peers:
+            peer = bench_mujoco_c(env, args.peer_steps)
+            peer_rollout = bench_mujoco_rollout(env, 64, 200, args.threads)
+            print(f"{task}: {peer['peer']}: {peer['env_steps_per_s']:.0f} env steps/s", flush=True)
+            if peer_rollout:
+                print(f"{task}: {json.dumps(peer_rollout)}", flush=True)
         for batch in batches:
             r = bench_mjx(env, batch, args.steps or env.horizon)
-            r.update(task=task, peer_c=peer["env_steps_per_s"])
+            r.update(task=task, env_overrides=overrides)
+            ratio = ""
+            if peer:
+                r["peer_c"] = peer["env_steps_per_s"]
+                r["ratio_vs_c"] = r["env_steps_per_s"] / peer["env_steps_per_s"]
+                ratio = f" (x{r['ratio_vs_c']:.1f} vs C loop)"
             if peer_rollout and "env_steps_per_s" in peer_rollout:
                 r["peer_rollout"] = peer_rollout["env_steps_per_s"]
-            r["ratio_vs_c"] = r["env_steps_per_s"] / peer["env_steps_per_s"]
             results.add(r, echo=False)
             print(
-                f"{task:10s} batch {batch:6d}: {r['env_steps_per_s']:12.0f} env steps/s "
-                f"(x{r['ratio_vs_c']:.1f} vs C loop), compile {r['compile_s']}s, "
-                f"finite={r['finite']}, demo success {r['demo_success']}",
+                f"{task:10s} batch {batch:6d}: {r['env_steps_per_s']:12.0f} env steps/s{ratio}, "
+                f"compile {r['compile_s']}s, finite={r['finite']}, "
+                f"demo success {r['demo_success']} {overrides or ''}",
                 flush=True,
             )
     if args.out:

@@ -23,8 +23,8 @@ mkdir -p "$out"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$out/gpu.txt"
 case "$what" in
   envs|train|fusion|seeds|stages|memory)
-    python3 -m "experiments.bench_$what" --out "$out/bench_${what}_gpu.json" "$@" 2>&1 |
-      tee "$out/bench_${what}_gpu.log" ;;
+    name=bench_${what}${BENCH_TAG:+_$BENCH_TAG}_gpu  # BENCH_TAG: several runs of one mode per call
+    python3 -m "experiments.bench_$what" --out "$out/$name.json" "$@" 2>&1 | tee "$out/$name.log" ;;
   evidence)
     # PIPER and HIER side by side on one card (two processes, so both get curves even if the
     # call's time runs out); metrics are written after every evaluation, so a cut run keeps them.

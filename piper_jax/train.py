@@ -512,6 +512,10 @@ def make_train(config: TrainConfig) -> Trainer:
             # first thing to look at when a hierarchical agent does not learn
             reached = reward_fn(ep.ag[:, k::k], ep.low_goal[:, ::k]) == 0
             metrics["low/subgoal_success"] = reached.mean()
+            # how far each subgoal is from where the achieved goal stood when it was set: a
+            # subgoal feasibility check (the low level has k steps to cover this distance)
+            offset = ep.low_goal[:, ::k] - ep.ag[:, :-1:k]
+            metrics["high/subgoal_distance"] = jnp.linalg.norm(offset, axis=-1).mean()
         return state, metrics
 
     def evaluate(state: TrainState, key: jax.Array) -> jax.Array:

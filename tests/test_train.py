@@ -80,6 +80,10 @@ def test_buffer_fills_with_rollouts(hier_maze):
     reached = env.compute_reward(lb.ag[:n, k::k], lb.goal[:n, ::k]) == 0
     got = float(np.mean(metrics["low/subgoal_success"]))
     np.testing.assert_allclose(got, float(reached.mean()), atol=1e-6)
+    # and the subgoal distance is from the achieved goal where each subgoal was set
+    gap = np.linalg.norm(lb.goal[:n, ::k] - lb.ag[:n, :-1:k], axis=-1).mean()
+    got = float(np.mean(metrics["high/subgoal_distance"]))
+    np.testing.assert_allclose(got, float(gap), rtol=1e-5)
     hb = state.high_buffer.data
     # the high level's subgoals lie in [-1, 1] and the stored summed rewards are in [-k, 0]
     assert float(jnp.abs(hb.subgoal_action[:n]).max()) <= 1.0

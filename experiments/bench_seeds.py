@@ -7,6 +7,9 @@ PIPER at the paper's maze budget (6.75e5 env steps each) in under 3 minutes on o
 compile included; all five tasks x 5 seeds in under 15 minutes.
 
     python -m experiments.bench_seeds --tasks maze --seeds 1 4 10 16 64 --out results.json
+
+With `--chunks N`, each row times N chunks after a warm-up one and projects the whole budget's
+wall time (marked `seeds_projected`), so a row at the paper's size fits a 10-minute GPU call.
 """
 
 from __future__ import annotations
@@ -47,6 +50,41 @@ def bench(task: str, variant: str, seeds: int, **changes) -> dict:
     }
 
 
+def bench_chunks(task: str, variant: str, seeds: int, chunks: int, **changes) -> dict:
+    """Like `bench`, but times only the first `chunks` chunks of the run and projects the
+    budget's wall time from them (compile + all chunks at the measured rate): a full-size
+    measurement that fits a short GPU call. Buffers are sized for the whole budget, as in a
+    real run, so sampling costs what it would."""
+    cfg = pj.task_config(task, variant, **changes)
+    trainer = pj.make_train(cfg)
+    keys, hp = bench_io.seed_batch(cfg, seeds)
+    t0 = time.perf_counter()
+    init = jax.jit(jax.vmap(trainer.init)).lower(keys, hp).compile()
+    state = jax.block_until_ready(init(keys, hp))
+    chunk = jax.jit(jax.vmap(trainer.run_chunk)).lower(state).compile()
+    compile_s = time.perf_counter() - t0
+    state, _ = jax.block_until_ready(chunk(state))  # the first chunk: warm-up, not timed
+    t1 = time.perf_counter()
+    for _ in range(chunks):
+        state, metrics = chunk(state)
+    jax.block_until_ready(metrics)
+    per_chunk = (time.perf_counter() - t1) / chunks
+    return {
+        "bench": "seeds_projected",
+        "task": task,
+        "variant": variant,
+        "seeds": seeds,
+        "num_envs": cfg.num_envs,
+        "env_steps_per_seed": trainer.num_chunks * trainer.env_steps_per_chunk,
+        "chunks_timed": chunks,
+        "chunks_in_budget": trainer.num_chunks,
+        "compile_s": round(compile_s, 1),
+        "seconds_per_chunk": round(per_chunk, 3),
+        "projected_wall_s_with_compile": round(compile_s + per_chunk * trainer.num_chunks, 1),
+        "seed_env_steps_per_s": seeds * trainer.env_steps_per_chunk / per_chunk,
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="bench_seeds", description=__doc__)
     parser.add_argument("--tasks", nargs="+", default=["maze"])
@@ -54,6 +92,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 4, 16, 64])
     parser.add_argument("--num-envs", type=int, default=None)
     parser.add_argument("--total-steps", type=int, default=None, help="default: the paper's")
+    parser.add_argument(
+        "--chunks",
+        type=int,
+        default=0,
+        help="time only this many chunks after a warm-up one and project the budget (0: whole run)",
+    )
+    parser.add_argument("--steps-per-chunk", type=int, default=None)
     parser.add_argument("--out", default=None)
     args = parser.parse_args(argv)
     changes = {}
@@ -61,10 +106,15 @@ def main(argv: list[str] | None = None) -> int:
         changes["num_envs"] = args.num_envs
     if args.total_steps:
         changes["total_env_steps"] = args.total_steps
+    if args.steps_per_chunk:
+        changes["steps_per_chunk"] = args.steps_per_chunk
     results = bench_io.Results(args.out)
     for task in args.tasks:
         for seeds in args.seeds:
-            results.add(bench(task, args.variant, seeds, **changes))
+            if args.chunks:
+                results.add(bench_chunks(task, args.variant, seeds, args.chunks, **changes))
+            else:
+                results.add(bench(task, args.variant, seeds, **changes))
     return 0
 
 

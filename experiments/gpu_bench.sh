@@ -46,9 +46,11 @@ case "$what" in
   reproduce)
     # bash experiments/gpu_bench.sh reproduce TASK "VARIANT ..." [sweep options]: the paper's
     # preset, seeds 0-4, all variants in one process; what finished comes back as metrics.
+    # 32 envs per seed (the paper's 10 updates per episode kept): a one-env rollout is as slow
+    # as a 32-env one on a GPU, so 32 envs reach a budget in a fraction of the calls.
     task=$1; variants=$2; shift 2
     timeout "${REPRODUCE_TIMEOUT:-540}" python3 -m experiments sweep --tasks "$task" \
-      --variants $variants --seeds 0 1 2 3 4 --preset paper --eval-episodes 50 \
+      --variants $variants --seeds 0 1 2 3 4 --preset paper --num-envs 32 --eval-episodes 50 \
       --checkpoint-every 1000000000 --out /tmp/reproduce "$@" 2>&1 | tee "$out/reproduce_$task.log"
     python3 -m experiments report /tmp/reproduce --out "$out/results"
     ;;

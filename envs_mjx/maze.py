@@ -191,7 +191,10 @@ class Maze(Env):
             ctrl=qpos,
             mocap_pos=self._wall_positions(grid) if cfg.layout != "open" else data.mocap_pos,
         )
-        return data, goal, {"grid": grid.reshape(-1)}
+        # The planner's distance field: the maze and the goal are fixed for the episode, so the
+        # BFS (height * width sequential sweeps) runs once here instead of at every step.
+        goal_dist = maze_layout.bfs_distances(grid, goal_cell).reshape(-1)
+        return data, goal, {"grid": grid.reshape(-1), "goal_dist": goal_dist}
 
     def _apply_action(self, data: mjx.Data, action: jax.Array, info: dict) -> mjx.Data:
         # Target relative to where the gripper is now, not to the last target, so that pushing
@@ -218,9 +221,8 @@ class Maze(Env):
         """Follows the BFS shortest path over the grid to the goal cell, then to the goal."""
         cfg = self.cfg
         pos = state.obs["achieved_goal"]
-        grid = state.info["grid"].reshape(cfg.height, cfg.width)
         goal_cell = self.cell_of(state.obs["desired_goal"])
-        dist = maze_layout.bfs_distances(grid, goal_cell)
+        dist = self._goal_distances(state).reshape(cfg.height, cfg.width)
         cell = self.cell_of(pos)
         row, col = jnp.divmod(cell, cfg.width)
         moves = maze_layout.neighbour_offsets()
@@ -245,8 +247,15 @@ class Maze(Env):
         move = jnp.clip(err / cfg.action_scale * 1.5, -1.0, 1.0)
         return jnp.concatenate([move, jnp.zeros(2, jnp.float32)])
 
+    def _goal_distances(self, state: State) -> jax.Array:
+        """BFS distance (cells) from every cell to the goal cell: the one computed at reset, or
+        computed afresh for a state built by hand without it."""
+        if "goal_dist" in state.info:
+            return state.info["goal_dist"]
+        grid = state.info["grid"].reshape(self.cfg.height, self.cfg.width)
+        return maze_layout.bfs_distances(grid, self.cell_of(state.obs["desired_goal"])).reshape(-1)
+
     def solvable(self, state: State) -> jax.Array:
         """True when the start cell reaches the goal cell over free cells (BFS)."""
-        grid = state.info["grid"].reshape(self.cfg.height, self.cfg.width)
-        dist = maze_layout.bfs_distances(grid, self.cell_of(state.obs["desired_goal"]))
-        return dist.reshape(-1)[self.cell_of(state.obs["achieved_goal"])] < self.n_cells
+        dist = self._goal_distances(state)
+        return dist[self.cell_of(state.obs["achieved_goal"])] < self.n_cells

@@ -86,6 +86,15 @@ def test_start_and_goal_free_and_solvable(env, batch):
     assert bool(jax.vmap(env.solvable)(batch).all())
 
 
+def test_reset_distance_field_matches_a_fresh_bfs(env, batch):
+    """The planner reads the BFS field stored at reset; it must equal one computed afresh."""
+    stored = batch.info["goal_dist"]
+    bare = batch.replace(info={"grid": batch.info["grid"]})  # a state without the field
+    fresh = jax.vmap(env._goal_distances)(bare)
+    np.testing.assert_array_equal(stored, fresh)
+    assert float(stored.min()) == 0.0  # the goal cell
+
+
 def test_bfs_known_answer():
     grid = jnp.zeros((3, 4)).at[1, :3].set(1.0)  # a wall row with a gap at the right end
     d = maze_layout.bfs_distances(grid, jnp.int32(0))  # goal at (0, 0)

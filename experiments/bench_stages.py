@@ -10,7 +10,9 @@ after a warm-up, on a state whose buffers have been filled by a few real trainin
   Bradley-Terry step), PIPER variants only;
 - sac: `grad_steps` gradient steps of both levels (HER sampling, learned-reward relabelling,
   critic and actor updates);
-- step: the whole fused `train_step`, to compare with the sum.
+- step: the whole fused `train_step`, to compare with the sum;
+- physics (reported apart, it is part of the rollout): the same env steps with a fixed action
+  and no policies, to split the rollout between simulation and the policies' forward passes.
 
     python -m experiments.bench_stages --task maze --variant piper --seeds 1 8 --preset quick
 """
@@ -20,6 +22,7 @@ from __future__ import annotations
 import argparse
 
 import jax
+import jax.numpy as jnp
 
 import piper_jax as pj
 from experiments import bench_io
@@ -42,6 +45,25 @@ def bench(task: str, variant: str, seeds: int, preset: str, **changes) -> dict:
 
     episodes = jax.jit(jax.vmap(rollout))
     ep = episodes(state)
+    env = trainer.env
+
+    def physics(s):
+        """The rollout's env steps alone (a fixed action, no policies): its physics share."""
+
+        def one(key):
+            # the rollout's loop structure (k low steps inside n high steps, per-step outputs
+            # stacked): XLA compiles other shapes of the same loop differently (on the CPU, a
+            # flat loop without outputs ran 1.5x slower)
+            def low(e, _):
+                nxt = env.step(e, jnp.zeros((env.action_size,), jnp.float32))
+                return nxt, (e.obs["observation"], e.obs["achieved_goal"], nxt.reward)
+
+            def high(e, _):
+                return jax.lax.scan(low, e, None, length=env.subgoal_period)
+
+            return jax.lax.scan(high, env.reset(key), None, length=env.num_subgoals)[1]
+
+        return jax.vmap(one)(jax.random.split(s.key, n))
 
     def scan_of(fn, count):
         def run(s):
@@ -58,6 +80,8 @@ def bench(task: str, variant: str, seeds: int, preset: str, **changes) -> dict:
     }
     if parts.reward_step is not None:
         times["reward"] = bench_io.best_time(scan_of(parts.reward_step, parts.reward_steps), state)
+    # part of the rollout, so outside the sum of parts
+    physics_s = bench_io.best_time(jax.jit(jax.vmap(physics)), state)
     parts_sum = sum(v for k, v in times.items() if k != "step")
     return {
         "bench": "stages",
@@ -69,6 +93,8 @@ def bench(task: str, variant: str, seeds: int, preset: str, **changes) -> dict:
         "seconds": {k: round(v, 5) for k, v in times.items()},
         "share_of_parts": {k: round(v / parts_sum, 3) for k, v in times.items() if k != "step"},
         "step_vs_sum_of_parts": round(times["step"] / parts_sum, 3),
+        "rollout_physics_only_s": round(physics_s, 5),
+        "physics_share_of_rollout": round(physics_s / times["rollout"], 3),
     }
 
 

@@ -64,6 +64,8 @@ class TrainerParts:
     polyak: Callable[[TrainState], TrainState]
     grad_steps: int
     reward_steps: int
+    low_spec: sac.SACSpec  # the levels' network specs, for code that acts with a trained state
+    high_spec: sac.SACSpec | None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -553,6 +555,8 @@ def make_train(config: TrainConfig) -> Trainer:
             polyak=p(_polyak),
             grad_steps=grad_steps,
             reward_steps=reward_steps,
+            low_spec=low_spec,
+            high_spec=high_spec,
         ),
         num_chunks=num_chunks,
         env_steps_per_chunk=config.steps_per_chunk * steps_per_train_step,

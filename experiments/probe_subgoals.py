@@ -1,0 +1,109 @@
+"""Subgoal feasibility probe: can a trained low level reach subgoals that are known to be reachable?
+
+For each member of a run directory's last checkpoint, the low-level policy (deterministic) is
+given, window by window, the achieved goals of the run's own scripted demonstration at the end
+of each k-step window: subgoals that the demo reached in k steps from where it stood. It is
+compared with the same low level under the run's trained high level. If the low level reaches
+the demo's waypoints but not the high level's subgoals, the subgoals are the problem; if it
+reaches neither, the low level is. Meant for tasks with a demonstration and the release's fixed
+start (`fixed_positions=True`), where every reset starts where the demo started.
+
+    python -m experiments.probe_subgoals --run runs/pick_place/hier --episodes 8
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import piper_jax as pj
+from experiments.errors import UsageError
+from experiments.evaluate_run import load_latest
+from piper_jax import sac
+
+
+def follow(
+    trainer: pj.Trainer, state: pj.TrainState, subgoals: jax.Array, key: jax.Array
+) -> tuple[jax.Array, jax.Array]:
+    """One episode of the low level pursuing `subgoals [n, goal]`, one per k-step window:
+    (reached [n] bool at each window's end, task success at the end)."""
+    env, spec = trainer.env, trainer.parts.low_spec
+    k = env.subgoal_period
+
+    def window(s, subgoal):
+        def step(s, _):
+            action = sac.act(spec, state.low, s.obs["observation"], subgoal, key, True)
+            return env.step(s, action), None
+
+        s, _ = jax.lax.scan(step, s, None, length=k)
+        return s, env.compute_reward(s.obs["achieved_goal"], subgoal) == 0
+
+    final, reached = jax.lax.scan(window, env.reset(key), subgoals)
+    return reached, final.success
+
+
+def probe(out: str, episodes: int, seed: int = 7) -> list[dict]:
+    """Per member: window reach rate and success, on demo waypoints and on its own subgoals."""
+    trainer, state, record, chunk = load_latest(out)
+    if state.demo_buffer is None or state.high is None:
+        raise UsageError("probe_subgoals needs a hierarchical run with a demonstration")
+    env = trainer.env
+    k, n = env.subgoal_period, env.num_subgoals
+
+    @jax.jit
+    def member(one: pj.TrainState, keys: jax.Array) -> dict:
+        waypoints = one.demo_buffer.data.ag[0, k : n * k + 1 : k]  # [n, goal]
+        reached, success = jax.vmap(lambda kk: follow(trainer, one, waypoints, kk))(keys)
+        eps = jax.vmap(lambda kk: trainer.episode(one, kk, True))(keys)
+        own = env.compute_reward(eps.ag[:, k::k], eps.low_goal[:, ::k]) == 0
+        gap = jnp.linalg.norm(eps.low_goal[:, ::k] - eps.ag[:, :-1:k], axis=-1)
+        return {
+            "demo_waypoints_reached_per_window": reached.mean(0),
+            "success_following_demo_waypoints": success.mean(),
+            "own_subgoals_reached": own.mean(),
+            "own_subgoal_distance_m": gap.mean(),
+            "success_own_high_level": eps.success.mean(),
+        }
+
+    keys = jax.random.split(jax.random.PRNGKey(seed), episodes)
+    rows = []
+    for j, (variant, member_seed) in enumerate(record["members"]):
+        got = jax.device_get(member(jax.tree.map(lambda x, j=j: x[j], state), keys))
+        per_window = np.asarray(got.pop("demo_waypoints_reached_per_window"))
+        rows.append(
+            {
+                "variant": variant,
+                "seed": member_seed,
+                "env_steps": chunk * trainer.env_steps_per_chunk,
+                "demo_waypoints_reached": float(per_window.mean()),
+                "demo_waypoints_reached_per_window": per_window.round(3).tolist(),
+                **{name: float(v) for name, v in got.items()},
+            }
+        )
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="probe_subgoals", description=__doc__)
+    parser.add_argument("--run", required=True, help="a run directory with checkpoints")
+    parser.add_argument("--episodes", type=int, default=8)
+    parser.add_argument("--out", default=None, help="JSON file for the rows")
+    args = parser.parse_args(argv)
+    rows = probe(args.run, args.episodes)
+    for r in rows:
+        print(json.dumps(r))
+    if args.out:
+        with open(args.out, "w") as f:
+            json.dump(rows, f, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    from envs_mjx import _jax_setup
+
+    _jax_setup.configure()
+    raise SystemExit(main())

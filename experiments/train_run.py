@@ -13,7 +13,9 @@ import dataclasses
 import os
 import platform
 import shutil
+import signal
 import sys
+import threading
 import time
 from typing import Any
 
@@ -288,6 +290,29 @@ def _gave_run_options(args) -> bool:
     return any(getattr(args, n, None) for n in names) or bool(getattr(args, "seeds", None))
 
 
+@contextlib.contextmanager
+def _stop_on_sigint():
+    """While active, the first SIGINT only sets the returned event: the loop stops after the
+    chunk in flight, saves and exits 0. A second SIGINT interrupts at once. (A KeyboardInterrupt
+    raised wherever the signal lands, inside orbax or jax code, can be swallowed there, and the
+    run would go on.)"""
+    stop = threading.Event()
+    if threading.current_thread() is not threading.main_thread():
+        yield stop  # handlers can only be set from the main thread
+        return
+
+    def handler(signum, frame):
+        if stop.is_set():
+            raise KeyboardInterrupt
+        stop.set()
+
+    previous = signal.signal(signal.SIGINT, handler)
+    try:
+        yield stop
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def loop(r: Run, state: pj.TrainState, start_chunk: int) -> int:
     """Runs the chunks from `start_chunk` on, logging and checkpointing; SIGINT saves, exits 0."""
     trainer, cfg = r.trainer, r.trainer.config
@@ -313,45 +338,51 @@ def loop(r: Run, state: pj.TrainState, start_chunk: int) -> int:
     start = time.perf_counter()
     chunk = start_chunk
     warned: set = set()
-    try:
-        while chunk < trainer.num_chunks:
-            t_chunk = time.perf_counter()
-            new_state, metrics = compiled(state)
-            metrics = jax.device_get(metrics)
-            dt = time.perf_counter() - t_chunk
-            elapsed = time.perf_counter() - start
-            rows = _rows(metrics, r.members, elapsed, trainer.env_steps_per_chunk / dt)
-            bad = _nonfinite_members(new_state, rows, r.members)
-            if bad:
+    with _stop_on_sigint() as stop:
+        try:
+            while chunk < trainer.num_chunks and not stop.is_set():
+                t_chunk = time.perf_counter()
+                new_state, metrics = compiled(state)
+                metrics = jax.device_get(metrics)
+                dt = time.perf_counter() - t_chunk
+                elapsed = time.perf_counter() - start
+                rows = _rows(metrics, r.members, elapsed, trainer.env_steps_per_chunk / dt)
+                bad = _nonfinite_members(new_state, rows, r.members)
+                if bad:
+                    print(
+                        f"piper-jax: non-finite losses or parameters for (variant, seed) {bad} "
+                        f"at env step {rows[0]['env_steps']}; stopping, the last good checkpoint "
+                        "is kept",
+                        file=sys.stderr,
+                    )
+                    return 1
+                state, chunk = new_state, chunk + 1
+                run_dir.append_metrics(r.out, rows)
+                _warn_saturated(rows, warned)
+                if writers:
+                    for writer, row in zip(writers, rows, strict=True):
+                        scalars = {k: v for k, v in row.items() if isinstance(v, float)}
+                        writer.scalars(scalars, row["env_steps"])
+                if chunk % r.checkpoint_every == 0 or chunk == trainer.num_chunks:
+                    ckpt.save(chunk, r.for_checkpoint(state))
+                done = chunk - start_chunk
+                eta = elapsed / done * (trainer.num_chunks - chunk)
+                succ = " ".join(f"{row['success']:.2f}" for row in rows)
                 print(
-                    f"piper-jax: non-finite losses or parameters for (variant, seed) {bad} at "
-                    f"env step {rows[0]['env_steps']}; stopping, the last good checkpoint is kept",
-                    file=sys.stderr,
+                    f"[{chunk}/{trainer.num_chunks}] env steps {rows[0]['env_steps']}  "
+                    f"success {succ}  {rows[0]['env_steps_per_s']:.0f} env steps/s/seed  "
+                    f"ETA {eta:.0f}s",
+                    flush=True,
                 )
-                return 1
-            state, chunk = new_state, chunk + 1
-            run_dir.append_metrics(r.out, rows)
-            _warn_saturated(rows, warned)
-            if writers:
-                for writer, row in zip(writers, rows, strict=True):
-                    scalars = {k: v for k, v in row.items() if isinstance(v, float)}
-                    writer.scalars(scalars, row["env_steps"])
-            if chunk % r.checkpoint_every == 0 or chunk == trainer.num_chunks:
+            if stop.is_set() and chunk < trainer.num_chunks:
+                raise KeyboardInterrupt
+        except KeyboardInterrupt:
+            if ckpt.latest() != chunk:
                 ckpt.save(chunk, r.for_checkpoint(state))
-            done = chunk - start_chunk
-            eta = elapsed / done * (trainer.num_chunks - chunk)
-            succ = " ".join(f"{row['success']:.2f}" for row in rows)
-            print(
-                f"[{chunk}/{trainer.num_chunks}] env steps {rows[0]['env_steps']}  success {succ}"
-                f"  {rows[0]['env_steps_per_s']:.0f} env steps/s/seed  ETA {eta:.0f}s",
-                flush=True,
-            )
-    except KeyboardInterrupt:
-        if ckpt.latest() != chunk:
-            ckpt.save(chunk, r.for_checkpoint(state))
-        ckpt.close()
-        print(f"interrupted: saved chunk {chunk}; continue with: piper-jax resume --run {r.out}")
-        return 0
+            ckpt.close()
+            resume = f"piper-jax resume --run {r.out}"
+            print(f"interrupted: saved chunk {chunk}; continue with: {resume}")
+            return 0
     ckpt.close()
     plot = os.path.join(r.out, "success.png")
     plots.success_plot([r.out], plot, title=f"{cfg.task}")

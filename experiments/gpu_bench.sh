@@ -33,7 +33,7 @@ case "$what" in
     for v in $variants; do
       XLA_PYTHON_CLIENT_MEM_FRACTION=$share timeout "${EVIDENCE_TIMEOUT:-420}" \
         python3 -m experiments sweep --tasks maze --variants "$v" --seeds 0 1 2 3 4 \
-        --preset paper --num-envs 16 --eval-every 36000 --eval-episodes 50 \
+        --preset paper --num-envs 32 --eval-every 36000 --eval-episodes 50 \
         --checkpoint-every 1000000000 --out "/tmp/evidence_$v" "$@" >"$out/evidence_$v.log" 2>&1 &
     done
     wait

@@ -222,7 +222,7 @@ class Maze(Env):
         cfg = self.cfg
         pos = state.obs["achieved_goal"]
         goal_cell = self.cell_of(state.obs["desired_goal"])
-        dist = self._goal_distances(state).reshape(cfg.height, cfg.width)
+        dist = state.info["goal_dist"].reshape(cfg.height, cfg.width)
         cell = self.cell_of(pos)
         row, col = jnp.divmod(cell, cfg.width)
         moves = maze_layout.neighbour_offsets()
@@ -247,15 +247,7 @@ class Maze(Env):
         move = jnp.clip(err / cfg.action_scale * 1.5, -1.0, 1.0)
         return jnp.concatenate([move, jnp.zeros(2, jnp.float32)])
 
-    def _goal_distances(self, state: State) -> jax.Array:
-        """BFS distance (cells) from every cell to the goal cell: the one computed at reset, or
-        computed afresh for a state built by hand without it."""
-        if "goal_dist" in state.info:
-            return state.info["goal_dist"]
-        grid = state.info["grid"].reshape(self.cfg.height, self.cfg.width)
-        return maze_layout.bfs_distances(grid, self.cell_of(state.obs["desired_goal"])).reshape(-1)
-
     def solvable(self, state: State) -> jax.Array:
         """True when the start cell reaches the goal cell over free cells (BFS)."""
-        dist = self._goal_distances(state)
+        dist = state.info["goal_dist"]
         return dist[self.cell_of(state.obs["achieved_goal"])] < self.n_cells

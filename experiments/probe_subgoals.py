@@ -17,13 +17,12 @@ import argparse
 import json
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 import piper_jax as pj
 from experiments.errors import UsageError
 from experiments.evaluate_run import load_latest
-from piper_jax import sac
+from piper_jax import hierarchy, sac
 
 
 def follow(
@@ -59,8 +58,7 @@ def probe(out: str, episodes: int, seed: int = 7) -> list[dict]:
         waypoints = one.demo_buffer.data.ag[0, k : n * k + 1 : k]  # [n, goal]
         reached, success = jax.vmap(lambda kk: follow(trainer, one, waypoints, kk))(keys)
         eps = jax.vmap(lambda kk: trainer.episode(one, kk, True))(keys)
-        own = env.compute_reward(eps.ag[:, k::k], eps.low_goal[:, ::k]) == 0
-        gap = jnp.linalg.norm(eps.low_goal[:, ::k] - eps.ag[:, :-1:k], axis=-1)
+        own, gap = hierarchy.subgoal_progress(eps, k, env.compute_reward)
         return {
             "demo_waypoints_reached_per_window": reached.mean(0),
             "success_following_demo_waypoints": success.mean(),

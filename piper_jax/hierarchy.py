@@ -73,6 +73,16 @@ def high_record(ep: Episode, k: int) -> HighEpisode:
     )
 
 
+def subgoal_progress(ep: Episode, k: int, reward_fn) -> tuple[jax.Array, jax.Array]:
+    """Per high-level step of (batched) episodes: whether the low level reached its subgoal
+    within its k steps, and how far the subgoal was from the achieved goal when it was set
+    (a feasibility check: the low level has k steps to cover it). Both `[..., n]`."""
+    subgoal = ep.low_goal[..., ::k, :]
+    reached = reward_fn(ep.ag[..., k::k, :], subgoal) == 0
+    distance = jnp.linalg.norm(subgoal - ep.ag[..., :-1:k, :], axis=-1)
+    return reached, distance
+
+
 def subgoal_scale(env: Env) -> tuple[jax.Array, jax.Array]:
     """(centre, half-range) mapping a high-level action in [-1, 1] to goal coordinates."""
     low = np.asarray(env.subgoal_low, np.float32)

@@ -55,7 +55,8 @@ class TrainerParts:
     """The pieces one training step is made of, for drivers other than the fused scan (the
     host-loop and stage benchmarks): insert episodes, one reward-model step and its target
     update (PIPER variants and RFLAT; DAC's discriminator and PEBBLE's sessions are not exposed),
-    one gradient step of both levels, their target update; and how many steps of each."""
+    one gradient step of both levels, their target update; how many steps of each; and the
+    levels' network specs (to act with a trained state outside the trainer)."""
 
     insert: Callable[[TrainState, hierarchy.Episode], TrainState]
     reward_step: Callable[[TrainState, jax.Array], tuple[TrainState, dict]] | None
@@ -64,7 +65,7 @@ class TrainerParts:
     polyak: Callable[[TrainState], TrainState]
     grad_steps: int
     reward_steps: int
-    low_spec: sac.SACSpec  # the levels' network specs, for code that acts with a trained state
+    low_spec: sac.SACSpec
     high_spec: sac.SACSpec | None
 
 
@@ -512,12 +513,9 @@ def make_train(config: TrainConfig) -> Trainer:
         if high_spec is not None and learns_low:
             # how often the low level reaches the subgoal it was given within its k steps: the
             # first thing to look at when a hierarchical agent does not learn
-            reached = reward_fn(ep.ag[:, k::k], ep.low_goal[:, ::k]) == 0
+            reached, distance = hierarchy.subgoal_progress(ep, k, reward_fn)
             metrics["low/subgoal_success"] = reached.mean()
-            # how far each subgoal is from where the achieved goal stood when it was set: a
-            # subgoal feasibility check (the low level has k steps to cover this distance)
-            offset = ep.low_goal[:, ::k] - ep.ag[:, :-1:k]
-            metrics["high/subgoal_distance"] = jnp.linalg.norm(offset, axis=-1).mean()
+            metrics["high/subgoal_distance"] = distance.mean()
         return state, metrics
 
     def evaluate(state: TrainState, key: jax.Array) -> jax.Array:

@@ -89,8 +89,9 @@ def test_start_and_goal_free_and_solvable(env, batch):
 def test_reset_distance_field_matches_a_fresh_bfs(env, batch):
     """The planner reads the BFS field stored at reset; it must equal one computed afresh."""
     stored = batch.info["goal_dist"]
-    bare = batch.replace(info={"grid": batch.info["grid"]})  # a state without the field
-    fresh = jax.vmap(env._goal_distances)(bare)
+    grids = batch.info["grid"].reshape(B, 11, 10)
+    goal_cells = jax.vmap(env.cell_of)(batch.obs["desired_goal"])
+    fresh = jax.vmap(maze_layout.bfs_distances)(grids, goal_cells).reshape(B, -1)
     np.testing.assert_array_equal(stored, fresh)
     assert float(stored.min()) == 0.0  # the goal cell
 

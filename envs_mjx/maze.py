@@ -192,7 +192,9 @@ class Maze(Env):
             mocap_pos=self._wall_positions(grid) if cfg.layout != "open" else data.mocap_pos,
         )
         # The planner's distance field: the maze and the goal are fixed for the episode, so the
-        # BFS (height * width sequential sweeps) runs once here instead of at every step.
+        # BFS (height * width sequential sweeps) runs once here instead of at every step. Training
+        # resets pay for it without using it: 0.36 ms of a 0.68 ms reset of 16 envs on the CPU,
+        # about 0.1% of a paper-size training step; cheaper than a second reset path.
         goal_dist = maze_layout.bfs_distances(grid, goal_cell).reshape(-1)
         return data, goal, {"grid": grid.reshape(-1), "goal_dist": goal_dist}
 

@@ -98,7 +98,6 @@ def main(argv: list[str] | None = None) -> int:
         default=0,
         help="time only this many chunks after a warm-up one and project the budget (0: whole run)",
     )
-    parser.add_argument("--steps-per-chunk", type=int, default=None)
     parser.add_argument("--out", default=None)
     args = parser.parse_args(argv)
     changes = {}
@@ -106,8 +105,6 @@ def main(argv: list[str] | None = None) -> int:
         changes["num_envs"] = args.num_envs
     if args.total_steps:
         changes["total_env_steps"] = args.total_steps
-    if args.steps_per_chunk:
-        changes["steps_per_chunk"] = args.steps_per_chunk
     results = bench_io.Results(args.out)
     for task in args.tasks:
         for seeds in args.seeds:

@@ -46,8 +46,8 @@ case "$what" in
   reproduce)
     # bash experiments/gpu_bench.sh reproduce TASK "VARIANT ..." [sweep options]: the paper's
     # preset, seeds 0-4, all variants in one process; what finished comes back as metrics.
-    # 32 envs per seed (the paper's 10 updates per episode kept): a one-env rollout is as slow
-    # as a 32-env one on a GPU, so 32 envs reach a budget in a fraction of the calls.
+    # 32 envs per seed (the paper's 10 updates per episode kept): the rollout's cost barely
+    # grows with the batch on a GPU (BENCHMARKS.md, stages), so a budget takes fewer calls.
     task=$1; variants=$2; shift 2
     timeout "${REPRODUCE_TIMEOUT:-540}" python3 -m experiments sweep --tasks "$task" \
       --variants $variants --seeds 0 1 2 3 4 --preset paper --num-envs 32 --eval-episodes 50 \

@@ -14,7 +14,6 @@ available, `mujoco.rollout` over a batch with threads.
 from __future__ import annotations
 
 import argparse
-import ast
 import json
 import os
 import platform
@@ -119,17 +118,6 @@ def bench_mujoco_rollout(env: envs_mjx.Env, batch: int, steps: int, threads: int
     }
 
 
-def _parse_override(item: str) -> tuple[str, object]:
-    """`key=value` -> (key, value as a Python literal where it parses as one)."""
-    key, sep, text = item.partition("=")
-    if not sep:
-        raise SystemExit(f"--env-set expects key=value, got {item!r}")
-    try:
-        return key, ast.literal_eval(text)
-    except (ValueError, SyntaxError):
-        return key, text
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="piper-jax bench", description=__doc__)
     parser.add_argument("--tasks", nargs="+", default=list(envs_mjx.TASKS))
@@ -147,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--no-peers", action="store_true", help="skip the CPU MuJoCo peers")
     args = parser.parse_args(argv)
-    overrides = dict(_parse_override(item) for item in args.env_set)
+    overrides = dict(bench_io.parse_override(item) for item in args.env_set)
     backend = jax.default_backend()
     batches = args.batches or ([1, 1024, 4096, 16384] if backend == "gpu" else [1, 4, 16, 64])
     meta = {

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ast
 import datetime
 import json
 import os
@@ -19,7 +20,27 @@ def run_meta() -> dict:
         "date": datetime.date.today().isoformat(),
         "device": getattr(dev, "device_kind", dev.platform),
         "jax": jax.__version__,
+        # flags change what is measured (e.g. command buffers); "" when none were set
+        "xla_flags": os.environ.get("XLA_FLAGS", ""),
     }
+
+
+def parse_override(item: str) -> tuple[str, object]:
+    """`key=value` -> (key, value as a Python literal where it parses as one)."""
+    key, sep, text = item.partition("=")
+    if not sep:
+        raise SystemExit(f"--env-set expects key=value, got {item!r}")
+    try:
+        return key, ast.literal_eval(text)
+    except (ValueError, SyntaxError):
+        return key, text
+
+
+def peak_memory_bytes() -> int | None:
+    """The first device's peak bytes in use so far in this process (None where the backend does
+    not report it, e.g. the CPU)."""
+    stats = jax.devices()[0].memory_stats()
+    return None if not stats else stats.get("peak_bytes_in_use")
 
 
 def seed_batch(cfg: pj.TrainConfig, seeds: int) -> tuple[jax.Array, pj.HParams]:

@@ -47,6 +47,7 @@ def bench(task: str, variant: str, seeds: int, **changes) -> dict:
         "wall_s_with_compile": round(wall_s, 1),
         "seed_env_steps_per_s": seeds * env_steps / (wall_s - compile_s),
         "final_success_mean": float(success[:, -1].mean()),
+        "peak_device_bytes": bench_io.peak_memory_bytes(),
     }
 
 
@@ -82,6 +83,8 @@ def bench_chunks(task: str, variant: str, seeds: int, chunks: int, **changes) ->
         "seconds_per_chunk": round(per_chunk, 3),
         "projected_wall_s_with_compile": round(compile_s + per_chunk * trainer.num_chunks, 1),
         "seed_env_steps_per_s": seeds * trainer.env_steps_per_chunk / per_chunk,
+        # the process's peak so far: rows run in increasing seeds give each row's own peak
+        "peak_device_bytes": bench_io.peak_memory_bytes(),
     }
 
 

@@ -15,6 +15,10 @@ after a warm-up, on a state whose buffers have been filled by a few real trainin
   and no policies, to split the rollout between simulation and the policies' forward passes.
 
     python -m experiments.bench_stages --task maze --variant piper --seeds 1 8 --preset quick
+
+`--rollout-only` times just the rollout and its physics (no updates are compiled, so a row at the
+paper's size costs seconds of compile instead of minutes): for comparing XLA flags or solver
+settings on the part that bounds a GPU training step.
 """
 
 from __future__ import annotations
@@ -28,15 +32,21 @@ import piper_jax as pj
 from experiments import bench_io
 
 
-def bench(task: str, variant: str, seeds: int, preset: str, **changes) -> dict:
+def bench(
+    task: str, variant: str, seeds: int, preset: str, rollout_only: bool = False, **changes
+) -> dict:
     make = pj.quick_config if preset == "quick" else pj.task_config
+    if "env_overrides" in changes:  # on top of the preset's own (the quick maze's layout)
+        preset_env = dict(make(task, variant).env_overrides)
+        changes["env_overrides"] = tuple({**preset_env, **dict(changes["env_overrides"])}.items())
     trainer = pj.make_train(make(task, variant, **changes))
     parts, cfg = trainer.parts, trainer.config
     keys, hp = bench_io.seed_batch(cfg, seeds)
     state = jax.jit(jax.vmap(trainer.init))(keys, hp)
     step = jax.jit(jax.vmap(trainer.train_step))
-    for _ in range(2):  # fill the buffers so that sampling reads real episodes
-        state, _ = step(state)
+    if not rollout_only:
+        for _ in range(2):  # fill the buffers so that sampling reads real episodes
+            state, _ = step(state)
     n = cfg.num_envs
 
     def rollout(s):
@@ -72,29 +82,41 @@ def bench(task: str, variant: str, seeds: int, preset: str, **changes) -> dict:
 
         return jax.jit(jax.vmap(run))
 
-    times = {
-        "rollout": bench_io.best_time(episodes, state),
-        "insert": bench_io.best_time(jax.jit(jax.vmap(parts.insert)), state, ep),
-        "sac": bench_io.best_time(scan_of(parts.grad_step, parts.grad_steps), state),
-        "step": bench_io.best_time(step, state),
-    }
-    if parts.reward_step is not None:
-        times["reward"] = bench_io.best_time(scan_of(parts.reward_step, parts.reward_steps), state)
-    # part of the rollout, so outside the sum of parts
-    physics_s = bench_io.best_time(jax.jit(jax.vmap(physics)), state)
-    parts_sum = sum(v for k, v in times.items() if k != "step")
-    return {
+    head = {
         "bench": "stages",
         "task": task,
         "variant": variant,
         "preset": preset,
         "seeds": seeds,
         "num_envs": n,
+        "env_overrides": dict(cfg.env_overrides),
+    }
+    rollout_s = bench_io.best_time(episodes, state)
+    # part of the rollout, so outside the sum of parts
+    physics_s = bench_io.best_time(jax.jit(jax.vmap(physics)), state)
+    split = {
+        "rollout_s": round(rollout_s, 5),
+        "rollout_physics_only_s": round(physics_s, 5),
+        "physics_share_of_rollout": round(physics_s / rollout_s, 3),
+        "rollout_ms_per_env_step": round(1e3 * rollout_s / env.horizon, 3),
+    }
+    if rollout_only:
+        return {**head, "bench": "rollout", **split}
+    times = {
+        "rollout": rollout_s,
+        "insert": bench_io.best_time(jax.jit(jax.vmap(parts.insert)), state, ep),
+        "sac": bench_io.best_time(scan_of(parts.grad_step, parts.grad_steps), state),
+        "step": bench_io.best_time(step, state),
+    }
+    if parts.reward_step is not None:
+        times["reward"] = bench_io.best_time(scan_of(parts.reward_step, parts.reward_steps), state)
+    parts_sum = sum(v for k, v in times.items() if k != "step")
+    return {
+        **head,
         "seconds": {k: round(v, 5) for k, v in times.items()},
         "share_of_parts": {k: round(v / parts_sum, 3) for k, v in times.items() if k != "step"},
         "step_vs_sum_of_parts": round(times["step"] / parts_sum, 3),
-        "rollout_physics_only_s": round(physics_s, 5),
-        "physics_share_of_rollout": round(physics_s / times["rollout"], 3),
+        **split,
     }
 
 
@@ -105,12 +127,23 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 8])
     parser.add_argument("--preset", choices=["quick", "paper"], default="quick")
     parser.add_argument("--num-envs", type=int, default=None)
+    parser.add_argument("--rollout-only", action="store_true", help="time the rollout alone")
+    parser.add_argument(
+        "--env-set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="env config override, e.g. solver_iterations=1 (repeatable)",
+    )
     parser.add_argument("--out", default=None)
     args = parser.parse_args(argv)
     changes = {"num_envs": args.num_envs} if args.num_envs else {}
+    if args.env_set:
+        changes["env_overrides"] = tuple(bench_io.parse_override(i) for i in args.env_set)
     results = bench_io.Results(args.out)
     for seeds in args.seeds:
-        results.add(bench(args.task, args.variant, seeds, args.preset, **changes))
+        row = bench(args.task, args.variant, seeds, args.preset, args.rollout_only, **changes)
+        results.add(row)
     return 0
 
 

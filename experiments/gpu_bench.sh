@@ -6,11 +6,14 @@
 #   seeds  -> experiments/bench_seeds.py (whole runs vs vmapped seeds, compile included)
 #   stages -> experiments/bench_stages.py (rollout, insert, reward model, SAC timed apart)
 #   memory -> experiments/bench_memory.py (state bytes per seed; --measure for the peak)
-#   reproduce TASK "VARIANTS" -> piper-jax sweep at the paper's preset, then piper-jax report
+#   reproduce TASK "GROUPS" -> piper-jax sweep at the paper's preset, a process per group of
+#               variants, then piper-jax report
 #   evidence -> piper-jax sweep of PIPER and HIER on maze (paper preset, 5 seeds), the two in
 #               parallel (two processes), bringing back metrics, configs and the plot (not checkpoints);
 #               EVIDENCE_VARIANTS="piper" runs only those (each its own process)
 # Usage on the device machine: bash experiments/gpu_bench.sh MODE [extra args]
+# At most 8 files come back from a call: point OUT at a staging folder and pack it
+# (tar czf "$REAL_OUT/all.tgz" -C "$OUT" .) when a call runs several modes.
 set -uo pipefail
 what=${1:-envs}; shift || true
 if [ -z "${SKIP_WHEELS:-}" ]; then  # SKIP_WHEELS=1: a machine that has mujoco already
@@ -44,15 +47,23 @@ case "$what" in
       --title "maze, ${variants// / vs } ($(nvidia-smi --query-gpu=name --format=csv,noheader | head -1))"
     ;;
   reproduce)
-    # bash experiments/gpu_bench.sh reproduce TASK "VARIANT ..." [sweep options]: the paper's
-    # preset, seeds 0-4, all variants in one process; what finished comes back as metrics.
+    # bash experiments/gpu_bench.sh reproduce TASK "GROUP ..." [sweep options]: the paper's
+    # preset, seeds 0-4. Each GROUP is one process, all groups in parallel on the card (so each
+    # gets a curve even if the call's time runs out); a group joins variants with commas
+    # ("piper,piper_no_v"), which one sweep vmaps into one program where they share it.
     # 32 envs per seed (the paper's 10 updates per episode kept): the rollout's cost barely
     # grows with the batch on a GPU (BENCHMARKS.md, stages), so a budget takes fewer calls.
-    task=$1; variants=$2; shift 2
-    timeout "${REPRODUCE_TIMEOUT:-540}" python3 -m experiments sweep --tasks "$task" \
-      --variants $variants --seeds 0 1 2 3 4 --preset paper --num-envs 32 --eval-episodes 50 \
-      --checkpoint-every 1000000000 --out /tmp/reproduce "$@" 2>&1 | tee "$out/reproduce_$task.log"
-    python3 -m experiments report /tmp/reproduce --out "$out/results"
+    # Metrics are written after every evaluation, so a cut run keeps what it measured.
+    task=$1; groups=$2; shift 2
+    share=$(python3 -c "print(round(0.9 / len('$groups'.split()), 2))")
+    for g in $groups; do
+      XLA_PYTHON_CLIENT_MEM_FRACTION=$share timeout "${REPRODUCE_TIMEOUT:-540}" \
+        python3 -m experiments sweep --tasks "$task" --variants ${g//,/ } --seeds 0 1 2 3 4 \
+        --preset paper --num-envs 32 --eval-episodes 50 --checkpoint-every 1000000000 \
+        --out "/tmp/reproduce_${task}_${g//,/_}" "$@" >"$out/reproduce_${task}_${g//,/_}.log" 2>&1 &
+    done
+    wait
+    python3 -m experiments report /tmp/reproduce_"$task"_* --out "$out/results"
     ;;
   *) echo "unknown measurement $what" >&2; exit 2 ;;
 esac

@@ -15,3 +15,4 @@ def test_projected_row_adds_up():
     assert row["projected_wall_s_with_compile"] == pytest.approx(projected, abs=0.2)
     rate = 2 * 225 / row["seconds_per_chunk"]
     assert row["seed_env_steps_per_s"] == pytest.approx(rate, rel=0.05)
+    assert row["peak_device_bytes"] is None  # the CPU reports no memory stats

@@ -17,8 +17,8 @@ def test_rollout_only_row_splits_the_rollout():
     )
     assert row["bench"] == "rollout" and "seconds" not in row  # no updates were timed
     assert row["env_overrides"] == {"solver_iterations": 1}
-    assert 0 < row["rollout_physics_only_s"]
-    # the physics alone is a part of the rollout, up to timing noise
-    assert row["physics_share_of_rollout"] < 1.5
+    assert row["rollout_physics_only_s"] > 0
+    share = row["rollout_physics_only_s"] / row["rollout_s"]
+    assert abs(row["physics_share_of_rollout"] - share) < 1e-2
     horizon_ms = 1e3 * row["rollout_s"] / 225
     assert abs(row["rollout_ms_per_env_step"] - horizon_ms) < 1e-2

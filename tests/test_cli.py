@@ -139,6 +139,25 @@ def test_resume_with_other_config_is_refused(full_run, capsys):
     assert Path(os.path.join(out, "metrics.jsonl")).read_text() == before
 
 
+def test_resume_after_an_env_default_changed_is_refused(full_run, tmp_path, capsys):
+    """config.json keeps the env's whole config; a run whose env defaults have changed since
+    (here: as if written with four solver iterations) is not resumed with other physics."""
+    import shutil
+
+    out = str(tmp_path / "old_env")
+    shutil.copytree(full_run[0], out)
+    path = os.path.join(out, "config.json")
+    record = json.loads(Path(path).read_text())
+    assert record["env"]["solver_iterations"] == 1 and record["env"]["horizon"] == 30
+    record["env"]["solver_iterations"] = 4
+    Path(path).write_text(json.dumps(record))
+    before = Path(os.path.join(out, "metrics.jsonl")).read_text()
+    assert main(["resume", "--run", out]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "solver_iterations" in err
+    assert Path(os.path.join(out, "metrics.jsonl")).read_text() == before
+
+
 def test_eval_and_plot(full_run, tmp_path):
     out = full_run[0]
     res = cli("eval", "--run", out, "--episodes", "3")

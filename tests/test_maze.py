@@ -129,10 +129,10 @@ def test_planner_solves_and_never_enters_walls(env, batch, demo_run):
     assert int(final.step[0]) == env.horizon
 
 
-@pytest.mark.parametrize("solver", [None, (1, 4)], ids=["default", "one_solver_iteration"])
+@pytest.mark.parametrize("solver", [None, (4, 8)], ids=["default", "four_solver_iterations"])
 def test_wall_blocks_the_gripper(env, solver):
-    """Drive the gripper straight into a wall for many steps: it must stay on its side (also
-    with the cheapest solver setting, one Newton iteration and 4 line-search steps)."""
+    """Drive the gripper straight into a wall for many steps: it must stay on its side, with the
+    default (one Newton iteration, 4 line-search steps) and with the earlier 4 / 8."""
     if solver is not None:
         env = envs_mjx.make("maze", solver_iterations=solver[0], ls_iterations=solver[1])
     grid = jnp.zeros((11, 10)).at[:, 5].set(1.0).reshape(-1)  # a full wall at column 5

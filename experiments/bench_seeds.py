@@ -15,6 +15,7 @@ wall time (marked `seeds_projected`), so a row at the paper's size fits a 10-min
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 
 import jax
@@ -22,6 +23,11 @@ import numpy as np
 
 import piper_jax as pj
 from experiments import bench_io
+
+
+def _env_fields(trainer) -> dict:
+    """The env's config (solver settings included), so a row says which physics it timed."""
+    return dataclasses.asdict(trainer.env.config)
 
 
 def bench(task: str, variant: str, seeds: int, **changes) -> dict:
@@ -42,6 +48,7 @@ def bench(task: str, variant: str, seeds: int, **changes) -> dict:
         "variant": variant,
         "seeds": seeds,
         "num_envs": cfg.num_envs,
+        "env": _env_fields(trainer),
         "env_steps_per_seed": env_steps,
         "compile_s": round(compile_s, 1),
         "wall_s_with_compile": round(wall_s, 1),
@@ -76,6 +83,7 @@ def bench_chunks(task: str, variant: str, seeds: int, chunks: int, **changes) ->
         "variant": variant,
         "seeds": seeds,
         "num_envs": cfg.num_envs,
+        "env": _env_fields(trainer),
         "env_steps_per_seed": trainer.num_chunks * trainer.env_steps_per_chunk,
         "chunks_timed": chunks,
         "chunks_in_budget": trainer.num_chunks,

@@ -16,3 +16,4 @@ def test_projected_row_adds_up():
     rate = 2 * 225 / row["seconds_per_chunk"]
     assert row["seed_env_steps_per_s"] == pytest.approx(rate, rel=0.05)
     assert row["peak_device_bytes"] is None  # the CPU reports no memory stats
+    assert row["env"]["solver_iterations"] == 1  # the row names the physics it timed

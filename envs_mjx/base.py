@@ -47,6 +47,14 @@ class EnvConfig:
     reward_type: str = "sparse"  # "sparse" or "dense"
     physics_dt: float = 0.005
     n_substeps: int = 8  # control step = physics_dt * n_substeps (0.04 s by default)
+    # MJX's Newton solver budget per physics step. Above one iteration MJX runs a data-dependent
+    # while loop whose every step waits on the device: a maze training rollout at small batch
+    # ran 2.3x slower on an H100 with 4 iterations (BENCHMARKS.md, the rollout's latency). With
+    # one, every task's demonstrations still succeed and the learning checks in RESULTS.md
+    # (fixed maze, fixed pick and place) came out alike. Results before 2026-12-13's change
+    # used 4 / 8.
+    solver_iterations: int = 1
+    ls_iterations: int = 4
 
 
 def goal_distance(achieved_goal: jax.Array, desired_goal: jax.Array) -> jax.Array:
@@ -78,6 +86,8 @@ class Env:
     def _finish_init(self, mj_model: mujoco.MjModel) -> None:
         """Stores the CPU model and its MJX copy; call at the end of a subclass `__init__`."""
         mj_model.opt.timestep = self.config.physics_dt
+        mj_model.opt.iterations = self.config.solver_iterations
+        mj_model.opt.ls_iterations = self.config.ls_iterations
         self.mj_model = mj_model
         # on this process's first device: in a multi-host run the global device 0 is not ours
         self.mjx_model = mjx.put_model(mj_model, device=jax.local_devices()[0])

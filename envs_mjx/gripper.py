@@ -60,10 +60,11 @@ def hand_damping(physics_dt: float) -> float:
 
 
 def options_xml(physics_dt: float) -> str:
-    """The solver options every manipulation scene uses (measured to work in MJX)."""
+    """The solver options every manipulation scene uses (measured to work in MJX); the solver's
+    iteration budget comes from the env config (`Env._finish_init`)."""
     return (
-        f'<option timestep="{physics_dt}" integrator="Euler" cone="pyramidal" solver="Newton" '
-        'iterations="4" ls_iterations="8"><flag eulerdamp="disable"/></option>'
+        f'<option timestep="{physics_dt}" integrator="Euler" cone="pyramidal" solver="Newton">'
+        '<flag eulerdamp="disable"/></option>'
     )
 
 

@@ -145,7 +145,7 @@ def _model_xml() -> str:
     return f"""
 <mujoco model="kitchen">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="0.005" integrator="Euler" solver="Newton" iterations="4" ls_iterations="8"
+  <option timestep="0.005" integrator="Euler" solver="Newton"
           cone="pyramidal"><flag eulerdamp="disable"/></option>
   <default>
     <geom contype="0" conaffinity="0" rgba="0.85 0.85 0.85 1"/>

@@ -47,13 +47,6 @@ class MazeConfig(EnvConfig):
     layout: str = "random"  # "random" (new maze every reset), "fixed" (key 0), "open" (no walls)
     goal_radius_cells: int = 0  # > 0: goal within this Chebyshev distance of the start cell
     action_scale: float = 0.05  # metres of target offset per unit action, per control step
-    # Constraint solver budget per physics step. With more than one Newton iteration MJX runs
-    # a data-dependent while loop, whose every step waits on the device: a training rollout at
-    # small batch ran 2.3x slower on an H100 with 4 iterations (BENCHMARKS.md, the rollout's
-    # latency). One iteration keeps walls blocking the gripper and the demos solving, and the
-    # fixed maze learned the same with it (RESULTS.md); results before 2026-12-13 used 4 / 8.
-    solver_iterations: int = 1
-    ls_iterations: int = 4
 
 
 def _mjcf(cfg: MazeConfig) -> str:
@@ -74,8 +67,7 @@ def _mjcf(cfg: MazeConfig) -> str:
     )
     return f"""
 <mujoco model="maze">
-  <option timestep="{cfg.physics_dt}" integrator="Euler" solver="Newton" cone="pyramidal"
-          iterations="{cfg.solver_iterations}" ls_iterations="{cfg.ls_iterations}">
+  <option timestep="{cfg.physics_dt}" integrator="Euler" solver="Newton" cone="pyramidal">
     <flag eulerdamp="disable"/>
   </option>
   <worldbody>

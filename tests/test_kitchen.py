@@ -88,7 +88,8 @@ def test_model_is_mjx_friendly(env):
     m = env.mj_model
     assert m.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER
     assert m.opt.solver == mujoco.mjtSolver.mjSOL_NEWTON
-    assert (m.opt.iterations, m.opt.ls_iterations) == (4, 8)
+    assert (m.opt.iterations, m.opt.ls_iterations) == (1, 4)  # the env config default
+    assert (env.mjx_model.opt.iterations, env.mjx_model.opt.ls_iterations) == (1, 4)
     assert m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_EULERDAMP
     assert m.opt.timestep == pytest.approx(0.005)
     # Collisions come only from the explicit pairs (pads and palm with the handle).

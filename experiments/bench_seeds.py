@@ -15,19 +15,27 @@ wall time (marked `seeds_projected`), so a row at the paper's size fits a 10-min
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import time
 
 import jax
 import numpy as np
 
 import piper_jax as pj
-from experiments import bench_io
+from experiments import bench_io, run_dir
 
 
-def _env_fields(trainer) -> dict:
-    """The env's config (solver settings included), so a row says which physics it timed."""
-    return dataclasses.asdict(trainer.env.config)
+def _head(bench: str, trainer: pj.Trainer, seeds: int) -> dict:
+    """What both row kinds start with; "env" says which physics (solver settings) was timed."""
+    cfg = trainer.config
+    return {
+        "bench": bench,
+        "task": cfg.task,
+        "variant": cfg.variant,
+        "seeds": seeds,
+        "num_envs": cfg.num_envs,
+        "env": run_dir.env_config_to_json(trainer.env),
+        "env_steps_per_seed": trainer.num_chunks * trainer.env_steps_per_chunk,
+    }
 
 
 def bench(task: str, variant: str, seeds: int, **changes) -> dict:
@@ -43,13 +51,7 @@ def bench(task: str, variant: str, seeds: int, **changes) -> dict:
     wall_s = time.perf_counter() - t0
     env_steps = trainer.num_chunks * trainer.env_steps_per_chunk
     return {
-        "bench": "seeds",
-        "task": task,
-        "variant": variant,
-        "seeds": seeds,
-        "num_envs": cfg.num_envs,
-        "env": _env_fields(trainer),
-        "env_steps_per_seed": env_steps,
+        **_head("seeds", trainer, seeds),
         "compile_s": round(compile_s, 1),
         "wall_s_with_compile": round(wall_s, 1),
         "seed_env_steps_per_s": seeds * env_steps / (wall_s - compile_s),
@@ -78,13 +80,7 @@ def bench_chunks(task: str, variant: str, seeds: int, chunks: int, **changes) ->
     jax.block_until_ready(metrics)
     per_chunk = (time.perf_counter() - t1) / chunks
     return {
-        "bench": "seeds_projected",
-        "task": task,
-        "variant": variant,
-        "seeds": seeds,
-        "num_envs": cfg.num_envs,
-        "env": _env_fields(trainer),
-        "env_steps_per_seed": trainer.num_chunks * trainer.env_steps_per_chunk,
+        **_head("seeds_projected", trainer, seeds),
         "chunks_timed": chunks,
         "chunks_in_budget": trainer.num_chunks,
         "compile_s": round(compile_s, 1),

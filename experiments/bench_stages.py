@@ -29,33 +29,39 @@ import jax
 import jax.numpy as jnp
 
 import piper_jax as pj
-from experiments import bench_io
+from experiments import bench_io, run_dir
+
+
+def with_env(cfg: pj.TrainConfig, env_set: dict) -> pj.TrainConfig:
+    """`cfg` with `env_set` on top of its own env overrides (a preset's stay unless named)."""
+    merged = {**dict(cfg.env_overrides), **env_set}
+    return cfg.with_overrides(env_overrides=tuple(merged.items()))
 
 
 def bench(
-    task: str, variant: str, seeds: int, preset: str, rollout_only: bool = False, **changes
+    task: str,
+    variant: str,
+    seeds: int,
+    preset: str,
+    rollout_only: bool = False,
+    env_set: dict | None = None,
+    **changes,
 ) -> dict:
+    """One row; `env_set` overrides env settings on top of the preset's own (the quick maze's
+    layout), `changes` are TrainConfig fields."""
     make = pj.quick_config if preset == "quick" else pj.task_config
-    if "env_overrides" in changes:  # on top of the preset's own (the quick maze's layout)
-        preset_env = dict(make(task, variant).env_overrides)
-        changes["env_overrides"] = tuple({**preset_env, **dict(changes["env_overrides"])}.items())
-    trainer = pj.make_train(make(task, variant, **changes))
-    parts, cfg = trainer.parts, trainer.config
+    cfg = with_env(make(task, variant, **changes), env_set or {})
+    trainer = pj.make_train(cfg)
+    parts = trainer.parts
     keys, hp = bench_io.seed_batch(cfg, seeds)
     state = jax.jit(jax.vmap(trainer.init))(keys, hp)
-    step = jax.jit(jax.vmap(trainer.train_step))
-    if not rollout_only:
-        for _ in range(2):  # fill the buffers so that sampling reads real episodes
-            state, _ = step(state)
-    n = cfg.num_envs
+    n, env = cfg.num_envs, trainer.env
 
     def rollout(s):
         ks = jax.random.split(s.key, n)
         return jax.vmap(lambda k: trainer.episode(s, k, False))(ks)
 
     episodes = jax.jit(jax.vmap(rollout))
-    ep = episodes(state)
-    env = trainer.env
 
     def physics(s):
         """The rollout's env steps alone (a fixed action, no policies): its physics share."""
@@ -90,7 +96,12 @@ def bench(
         "seeds": seeds,
         "num_envs": n,
         "env_overrides": dict(cfg.env_overrides),
+        "env": run_dir.env_config_to_json(env),
     }
+    if not rollout_only:
+        step = jax.jit(jax.vmap(trainer.train_step))
+        for _ in range(2):  # fill the buffers so that sampling reads real episodes
+            state, _ = step(state)
     rollout_s = bench_io.best_time(episodes, state)
     # part of the rollout, so outside the sum of parts
     physics_s = bench_io.best_time(jax.jit(jax.vmap(physics)), state)
@@ -104,7 +115,7 @@ def bench(
         return {**head, "bench": "rollout", **split}
     times = {
         "rollout": rollout_s,
-        "insert": bench_io.best_time(jax.jit(jax.vmap(parts.insert)), state, ep),
+        "insert": bench_io.best_time(jax.jit(jax.vmap(parts.insert)), state, episodes(state)),
         "sac": bench_io.best_time(scan_of(parts.grad_step, parts.grad_steps), state),
         "step": bench_io.best_time(step, state),
     }
@@ -138,11 +149,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default=None)
     args = parser.parse_args(argv)
     changes = {"num_envs": args.num_envs} if args.num_envs else {}
-    if args.env_set:
-        changes["env_overrides"] = tuple(bench_io.parse_override(i) for i in args.env_set)
+    env_set = dict(bench_io.parse_override(i) for i in args.env_set)
     results = bench_io.Results(args.out)
     for seeds in args.seeds:
-        row = bench(args.task, args.variant, seeds, args.preset, args.rollout_only, **changes)
+        row = bench(
+            args.task, args.variant, seeds, args.preset, args.rollout_only, env_set, **changes
+        )
         results.add(row)
     return 0
 

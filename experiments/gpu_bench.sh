@@ -8,9 +8,8 @@
 #   memory -> experiments/bench_memory.py (state bytes per seed; --measure for the peak)
 #   reproduce TASK "GROUPS" -> piper-jax sweep at the paper's preset, a process per group of
 #               variants, then piper-jax report
-#   evidence -> piper-jax sweep of PIPER and HIER on maze (paper preset, 5 seeds), the two in
-#               parallel (two processes), bringing back metrics, configs and the plot (not checkpoints);
-#               EVIDENCE_VARIANTS="piper" runs only those (each its own process)
+#   evidence -> reproduce maze "piper hier" with an evaluation every 36k env steps
+#               (EVIDENCE_VARIANTS="piper" runs only those, each group its own process)
 # Usage on the device machine: bash experiments/gpu_bench.sh MODE [extra args]
 # At most 8 files come back from a call: point OUT at a staging folder and pack it
 # (tar czf "$REAL_OUT/all.tgz" -C "$OUT" .) when a call runs several modes.
@@ -29,23 +28,10 @@ case "$what" in
     name=bench_${what}${BENCH_TAG:+_$BENCH_TAG}_gpu  # BENCH_TAG: several runs of one mode per call
     python3 -m "experiments.bench_$what" --out "$out/$name.json" "$@" 2>&1 | tee "$out/$name.log" ;;
   evidence)
-    # PIPER and HIER side by side on one card (two processes, so both get curves even if the
-    # call's time runs out); metrics are written after every evaluation, so a cut run keeps them.
-    variants=${EVIDENCE_VARIANTS:-piper hier}
-    share=$(python3 -c "print(round(0.9 / len('$variants'.split()), 2))")
-    for v in $variants; do
-      XLA_PYTHON_CLIENT_MEM_FRACTION=$share timeout "${EVIDENCE_TIMEOUT:-420}" \
-        python3 -m experiments sweep --tasks maze --variants "$v" --seeds 0 1 2 3 4 \
-        --preset paper --num-envs 32 --eval-every 36000 --eval-episodes 50 \
-        --checkpoint-every 1000000000 --out "/tmp/evidence_$v" "$@" >"$out/evidence_$v.log" 2>&1 &
-    done
-    wait
-    for d in /tmp/evidence_*/maze/*; do
-      v=$(basename "$d"); cp "$d/metrics.jsonl" "$out/metrics_$v.jsonl"; cp "$d/config.json" "$out/config_$v.json"
-    done
-    python3 -m experiments plot /tmp/evidence_* --out "$out/maze_success.png" \
-      --title "maze, ${variants// / vs } ($(nvidia-smi --query-gpu=name --format=csv,noheader | head -1))"
-    ;;
+    # The maze sweep of #4 and #8: reproduce with one process per method, evaluations every 36k
+    # env steps; EVIDENCE_VARIANTS and EVIDENCE_TIMEOUT as REPRODUCE's groups and timeout.
+    REPRODUCE_TIMEOUT=${EVIDENCE_TIMEOUT:-420} SKIP_WHEELS=1 bash "$0" reproduce maze \
+      "${EVIDENCE_VARIANTS:-piper hier}" --eval-every 36000 "$@" ;;
   reproduce)
     # bash experiments/gpu_bench.sh reproduce TASK "GROUP ..." [sweep options]: the paper's
     # preset, seeds 0-4. Each GROUP is one process, all groups in parallel on the card (so each

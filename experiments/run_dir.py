@@ -30,6 +30,12 @@ def config_to_json(cfg: pj.TrainConfig) -> dict:
     return json.loads(json.dumps(dataclasses.asdict(cfg)))
 
 
+def env_config_to_json(env) -> dict:
+    """A JSON-able dict of an env's whole config, defaults included (what `config.json` keeps
+    under "env", and what benchmark rows report as the physics they timed)."""
+    return json.loads(json.dumps(dataclasses.asdict(env.config)))
+
+
 def config_from_json(data: dict) -> pj.TrainConfig:
     """The TrainConfig written by `config_to_json`."""
 

@@ -10,7 +10,6 @@ import argparse
 import ast
 import contextlib
 import dataclasses
-import json
 import os
 import platform
 import shutil
@@ -211,7 +210,7 @@ def run(args) -> int:
         "env_steps_per_chunk": trainer.env_steps_per_chunk,
         # the env's whole config, defaults included: a later change of a default (the maze's
         # solver iterations) must not pass unnoticed when the run is read or resumed
-        "env": _env_record(trainer),
+        "env": run_dir.env_config_to_json(trainer.env),
         "versions": _versions(),
         "device": getattr(device, "device_kind", device.platform),
         "backend": jax.default_backend(),
@@ -256,8 +255,9 @@ def resume(out: str, args=None) -> int:
         if fields:
             raise UsageError(f"cannot resume {out!r} with a different config: {', '.join(fields)}")
     trainer = pj.make_train(cfg)
-    if "env" in record and record["env"] != _env_record(trainer):
-        changed = sorted(k for k, v in _env_record(trainer).items() if record["env"].get(k) != v)
+    env_now = run_dir.env_config_to_json(trainer.env)
+    if "env" in record and record["env"] != env_now:
+        changed = sorted(k for k, v in env_now.items() if record["env"].get(k) != v)
         raise UsageError(
             f"cannot resume {out!r}: the env's defaults changed since it was written "
             f"({', '.join(changed)}); name the old values with --set env_overrides=... in a new run"
@@ -285,11 +285,6 @@ def resume(out: str, args=None) -> int:
     run_dir.truncate_metrics(out, chunk * trainer.env_steps_per_chunk)
     print(f"resuming {out} from chunk {chunk}/{trainer.num_chunks}", flush=True)
     return loop(r, r.place(state), start_chunk=chunk)
-
-
-def _env_record(trainer) -> dict:
-    """The env's config as JSON (what `config.json` keeps under "env")."""
-    return json.loads(json.dumps(dataclasses.asdict(trainer.env.config)))
 
 
 def _tensorboard_writers(r: Run) -> list:

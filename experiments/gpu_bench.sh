@@ -41,8 +41,11 @@ case "$what" in
     # grows with the batch on a GPU (BENCHMARKS.md, stages), so a budget takes fewer calls.
     # Metrics are written after every evaluation, so a cut run keeps what it measured.
     task=$1; groups=$2; shift 2
-    share=$(python3 -c "print(round(0.9 / len('$groups'.split()), 2))")
+    # Memory: 0.9 of the card split by variants, so a group of four vmapped variants gets four
+    # shares (its buffers are four times one variant's).
+    nvar=$(echo "$groups" | tr ' ,' '\n\n' | grep -c .)
     for g in $groups; do
+      share=$(python3 -c "print(round(0.9 * len('$g'.split(',')) / $nvar, 3))")
       XLA_PYTHON_CLIENT_MEM_FRACTION=$share timeout "${REPRODUCE_TIMEOUT:-540}" \
         python3 -m experiments sweep --tasks "$task" --variants ${g//,/ } --seeds 0 1 2 3 4 \
         --preset paper --num-envs 32 --eval-episodes 50 --checkpoint-every 1000000000 \

@@ -368,7 +368,7 @@ def loop(r: Run, state: pj.TrainState, start_chunk: int) -> int:
                     return 1
                 state, chunk = new_state, chunk + 1
                 run_dir.append_metrics(r.out, rows)
-                _warn_saturated(rows, warned)
+                _warn_saturated(rows, warned, trainer.env.action_size)
                 if writers:
                     for writer, row in zip(writers, rows, strict=True):
                         scalars = {k: v for k, v in row.items() if isinstance(v, float)}
@@ -401,10 +401,16 @@ def loop(r: Run, state: pj.TrainState, start_chunk: int) -> int:
 
 
 SATURATION_WARNING = 0.9
+# A tanh-Gaussian policy whose entropy is below this many nats per action dimension has
+# pre-tanh means of about 25 or more, where 1 - tanh^2 underflows in float32: the BC and Q
+# gradients through the squashing vanish. A healthy near-deterministic policy stays above about
+# -28 per dimension (log-std at its floor of -20, |pre-tanh| <= 5).
+ACTOR_SATURATION_NATS = -50.0
 
 
-def _warn_saturated(rows: list[dict], warned: set) -> None:
-    """Warn once per member whose reward model has collapsed into the tanh's flat tails."""
+def _warn_saturated(rows: list[dict], warned: set, action_size: int = 0) -> None:
+    """Warn once per member whose reward model, or whose low-level (or flat) actor, has
+    collapsed into the tanh's flat tails."""
     for row in rows:
         member = (row["variant"], row["seed"])
         if row.get("reward_saturated", 0.0) > SATURATION_WARNING and member not in warned:
@@ -414,6 +420,18 @@ def _warn_saturated(rows: list[dict], warned: set) -> None:
                 f"|r_hat| > 0.99 for {row['reward_saturated']:.0%} of its inputs at env step "
                 f"{row['env_steps']}: its gradient vanishes there; a smaller reward_lr "
                 "(--set reward_lr=...) usually avoids this",
+                file=sys.stderr,
+                flush=True,
+            )
+        entropy = row.get("low_entropy", 0.0)
+        actor = ("actor", *member)
+        if action_size and entropy < ACTOR_SATURATION_NATS * action_size and actor not in warned:
+            warned.add(actor)
+            print(
+                f"piper-jax: warning: the low-level actor of (variant, seed) {member} has "
+                f"entropy {entropy:.0f} at env step {row['env_steps']} ({action_size} action "
+                "dims): its tanh is saturated, so its BC and Q gradients vanish; no run in "
+                "RESULTS.md (pick and place) recovered from this",
                 file=sys.stderr,
                 flush=True,
             )

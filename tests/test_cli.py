@@ -329,3 +329,20 @@ def test_collapsed_reward_model_is_warned_once(capsys):
     _warn_saturated(rows, warned)
     err = capsys.readouterr().err
     assert err.count("warning") == 1 and "('piper', 0)" in err and "reward_lr" in err
+
+
+def test_saturated_actor_is_warned_once(capsys):
+    from experiments.train_run import _warn_saturated
+
+    warned: set = set()
+    rows = [
+        {"variant": "hier", "seed": 0, "env_steps": 10, "low_entropy": -242.0},
+        {"variant": "hier", "seed": 1, "env_steps": 10, "low_entropy": -30.0},
+        {"variant": "flat", "seed": 0, "env_steps": 10, "low_entropy": 2.0},
+    ]
+    _warn_saturated(rows, warned, action_size=4)
+    _warn_saturated(rows, warned, action_size=4)
+    err = capsys.readouterr().err
+    assert err.count("warning") == 1 and "('hier', 0)" in err and "saturated" in err
+    _warn_saturated(rows, set())  # without the action size there is no actor check
+    assert "warning" not in capsys.readouterr().err

@@ -8,6 +8,7 @@
 #   memory -> experiments/bench_memory.py (state bytes per seed; --measure for the peak)
 #   reproduce TASK "GROUPS" -> piper-jax sweep at the paper's preset, a process per group of
 #               variants, then piper-jax report
+#   collapse -> pick-and-place HIER runs that each change one suspect of the actor collapse
 #   evidence -> reproduce maze "piper hier" with an evaluation every 36k env steps
 #               (EVIDENCE_VARIANTS="piper" runs only those, each group its own process)
 # Usage on the device machine: bash experiments/gpu_bench.sh MODE [extra args]
@@ -53,6 +54,29 @@ case "$what" in
     done
     wait
     python3 -m experiments report /tmp/reproduce_"$task"_* --out "$out/results"
+    ;;
+  collapse)
+    # The pick-and-place low-level actor collapse (RESULTS.md): HIER at the paper's preset,
+    # seeds 0-4, COLLAPSE_STEPS env steps, four processes side by side that differ in one
+    # suspect each: as is, float32-highest matmuls, 8 envs per seed, demo actions clipped.
+    # Brings back each run's metrics (low_entropy per seed and evaluation) and log; extra
+    # arguments go to every process.
+    steps=${COLLAPSE_STEPS:-47040}
+    one() {
+      local name=$1; shift
+      XLA_PYTHON_CLIENT_MEM_FRACTION=0.2 timeout "${REPRODUCE_TIMEOUT:-540}" \
+        python3 -m experiments sweep --tasks pick_place --variants hier --seeds 0 1 2 3 4 \
+        --preset paper --total-steps "$steps" --eval-every "${COLLAPSE_EVERY:-7840}" \
+        --eval-episodes 50 \
+        --checkpoint-every 1000000000 --overwrite --out "/tmp/collapse_$name" "$@" \
+        >"$out/collapse_$name.log" 2>&1
+      cp "/tmp/collapse_$name/pick_place/hier/metrics.jsonl" "$out/collapse_$name.jsonl"
+    }
+    one as_is --num-envs 32 "$@" &
+    one highest --num-envs 32 --set matmul_precision=highest "$@" &
+    one envs8 --num-envs 8 "$@" &
+    one clip --num-envs 32 --set demo_action_clip=0.999 "$@" &
+    wait
     ;;
   *) echo "unknown measurement $what" >&2; exit 2 ;;
 esac

@@ -91,6 +91,10 @@ class TrainConfig:
     use_demo: bool = True
     demo_batch_size: int = 128  # of the low_batch_size samples, this many come from the demo
     demo_candidates: int = 8
+    # The scripted demos command exactly +/-1 in some dimensions (the fingers always), where the
+    # BC term's optimum is an infinite pre-tanh mean; below 1 the demo's actions are clipped to
+    # +/- this when stored (BC targets, Q-filter and critic alike). 1.0: as recorded.
+    demo_action_clip: float = 1.0
     # preferences (PIPER, its ablations and RFLAT)
     reward_batch_size: int = 50  # trajectory pairs per reward-model gradient step
     reward_updates_per_episode: int = 10
@@ -172,6 +176,8 @@ class TrainConfig:
             raise ValueError("pebble_queries: must not exceed the budget pebble_feedback")
         if self.use_demo and self.demo_batch_size >= self.low_batch_size:
             raise ValueError("demo_batch_size: must be smaller than low_batch_size")
+        if not 0.0 < self.demo_action_clip <= 1.0:
+            raise ValueError(f"demo_action_clip: expected (0, 1], got {self.demo_action_clip!r}")
         if not self.hidden or any(h <= 0 for h in self.hidden):
             raise ValueError(f"hidden: expected positive layer widths, got {self.hidden!r}")
         if self.activation not in ("relu", "tanh", "elu"):

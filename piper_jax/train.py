@@ -229,11 +229,14 @@ def make_train(config: TrainConfig) -> Trainer:
         demo_buffer = None
         if need_demo:
             demo = envs_mjx.record_demo(env, k_demo, num_candidates=config.demo_candidates)
+            actions = demo.actions
+            if config.demo_action_clip < 1.0:  # no op in the program unless asked for
+                actions = jnp.clip(actions, -config.demo_action_clip, config.demo_action_clip)
             record = LowEpisode(
                 obs=demo.observations,
                 ag=demo.achieved_goals,
                 goal=jnp.broadcast_to(demo.desired_goal, (horizon, env.goal_size)),
-                action=demo.actions,
+                action=actions,
                 reward=demo.rewards,
             )
             demo_buffer = buffers.add(

@@ -133,6 +133,19 @@ def test_every_task_end_to_end(task, variant):
     assert np.isfinite(np.asarray(metrics["low/critic_loss"])).all()
 
 
+def test_demo_action_clip_bounds_the_stored_demo():
+    with pytest.raises(ValueError, match="demo_action_clip"):
+        tiny("push", "flat", demo_action_clip=0.0).validate()
+    hp = pj.default_hparams("push")
+    key = jax.random.PRNGKey(0)
+    full = jax.jit(pj.make_train(tiny("push", "flat")).init)(key, hp)
+    clipped = jax.jit(pj.make_train(tiny("push", "flat", demo_action_clip=0.9)).init)(key, hp)
+    a = np.asarray(full.demo_buffer.data.action[0])
+    b = np.asarray(clipped.demo_buffer.data.action[0])
+    assert np.abs(a).max() == 1.0  # the scripted push saturates some commands
+    np.testing.assert_allclose(b, np.clip(a, -0.9, 0.9))
+
+
 def test_sac_dense_reads_the_dense_reward():
     trainer = pj.make_train(tiny("push", "sac_dense"))
     assert trainer.env.config.reward_type == "dense"

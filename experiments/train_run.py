@@ -402,9 +402,10 @@ def loop(r: Run, state: pj.TrainState, start_chunk: int) -> int:
 
 SATURATION_WARNING = 0.9
 # A tanh-Gaussian policy whose entropy is below this many nats per action dimension has
-# pre-tanh means of about 25 or more, where 1 - tanh^2 underflows in float32: the BC and Q
-# gradients through the squashing vanish. A healthy near-deterministic policy stays above about
-# -28 per dimension (log-std at its floor of -20, |pre-tanh| <= 5).
+# |pre-tanh means| of about 16 (log-std at its floor) to 27 (at its cap) or more, where tanh
+# rounds to +/-1 in float32: the BC and Q gradients through the squashing vanish. A healthy
+# near-deterministic policy stays above about -28 per dimension (log-std at its floor of -20,
+# |pre-tanh| <= 5).
 ACTOR_SATURATION_NATS = -50.0
 
 

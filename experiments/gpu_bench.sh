@@ -9,6 +9,7 @@
 #   reproduce TASK "GROUPS" -> piper-jax sweep at the paper's preset, a process per group of
 #               variants, then piper-jax report
 #   collapse -> pick-and-place HIER runs that each change one suspect of the actor collapse
+#               (11 files with gpu.txt: pack them)
 #   evidence -> reproduce maze "piper hier" with an evaluation every 36k env steps
 #               (EVIDENCE_VARIANTS="piper" runs only those, each group its own process)
 # Usage on the device machine: bash experiments/gpu_bench.sh MODE [extra args]
@@ -57,14 +58,15 @@ case "$what" in
     ;;
   collapse)
     # The pick-and-place low-level actor collapse (RESULTS.md): HIER at the paper's preset,
-    # seeds 0-4, COLLAPSE_STEPS env steps, four processes side by side that differ in one
-    # suspect each: as is, float32-highest matmuls, 8 envs per seed, demo actions clipped.
+    # seeds 0-4, COLLAPSE_STEPS env steps, five processes side by side that differ in one
+    # suspect each: as is, float32-highest matmuls, 8 envs per seed, demo actions clipped,
+    # target networks updated once per episode collected instead of once per training step.
     # Brings back each run's metrics (low_entropy per seed and evaluation) and log; extra
     # arguments go to every process.
     steps=${COLLAPSE_STEPS:-47040}
     one() {
       local name=$1; shift
-      XLA_PYTHON_CLIENT_MEM_FRACTION=0.2 timeout "${REPRODUCE_TIMEOUT:-540}" \
+      XLA_PYTHON_CLIENT_MEM_FRACTION=0.18 timeout "${REPRODUCE_TIMEOUT:-540}" \
         python3 -m experiments sweep --tasks pick_place --variants hier --seeds 0 1 2 3 4 \
         --preset paper --total-steps "$steps" --eval-every "${COLLAPSE_EVERY:-7840}" \
         --eval-episodes 50 \
@@ -76,6 +78,7 @@ case "$what" in
     one highest --num-envs 32 --set matmul_precision=highest "$@" &
     one envs8 --num-envs 8 "$@" &
     one clip --num-envs 32 --set demo_action_clip=0.999 "$@" &
+    one polyak_episode --num-envs 32 --set polyak_every=episode "$@" &
     wait
     ;;
   *) echo "unknown measurement $what" >&2; exit 2 ;;

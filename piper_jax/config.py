@@ -7,8 +7,9 @@ pytree of scalars: vmapping `train` over a batch of `HParams` runs a sweep as on
 
 Target networks follow the released code's convention: `polyak = 0.8` means
 `target <- 0.8 * target + 0.2 * online` (the paper's "tau 0.8"), applied once per training step
-after its gradient steps (`polyak_every="step"`), or after every gradient step
-(`polyak_every="grad"`, the form of Algorithm 1).
+after its gradient steps (`polyak_every="step"`), after every `updates_per_episode` gradient
+steps (`polyak_every="episode"`: the release's one update per collected episode, whatever
+`num_envs`), or after every gradient step (`polyak_every="grad"`, the form of Algorithm 1).
 """
 
 from __future__ import annotations
@@ -83,7 +84,7 @@ class TrainConfig:
     # Critic targets are clipped to the return range the level's reward implies; a learned reward
     # is only defined up to a shift (Bradley-Terry), so its range can be widened by this factor.
     learned_q_clip_scale: float = 1.0
-    polyak_every: str = "step"  # "step" (release) or "grad" (Algorithm 1)
+    polyak_every: str = "step"  # "step", "episode" (the release's ratio) or "grad" (Algorithm 1)
     norm_eps: float = 0.01
     norm_clip: float = 5.0
     obs_clip: float = 200.0
@@ -203,8 +204,10 @@ class TrainConfig:
                 "matmul_precision: expected 'default', 'high' or 'highest', got "
                 f"{self.matmul_precision!r}"
             )
-        if self.polyak_every not in ("step", "grad"):
-            raise ValueError(f"polyak_every: expected 'step' or 'grad', got {self.polyak_every!r}")
+        if self.polyak_every not in ("step", "episode", "grad"):
+            raise ValueError(
+                f"polyak_every: expected 'step', 'episode' or 'grad', got {self.polyak_every!r}"
+            )
         if not 0.0 < self.gamma < 1.0:
             raise ValueError(f"gamma: expected a value in (0, 1), got {self.gamma!r}")
         if self.buffer_episodes and self.buffer_episodes < self.num_envs:

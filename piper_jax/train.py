@@ -478,6 +478,21 @@ def make_train(config: TrainConfig) -> Trainer:
             )
         return state
 
+    def _updates(step_fn, polyak_fn, state: TrainState, key: jax.Array, per_episode: int):
+        """`per_episode * n_envs` steps of `step_fn`, with the target update that `polyak_every`
+        asks for: after all of them ("step"), after each `per_episode` ("episode"), or inside
+        `step_fn` ("grad")."""
+        keys = jax.random.split(key, per_episode * n_envs)
+        if config.polyak_every != "episode":
+            state, metrics = jax.lax.scan(step_fn, state, keys)
+            return (polyak_fn(state) if config.polyak_every == "step" else state), metrics
+
+        def block(state: TrainState, block_keys: jax.Array):
+            state, metrics = jax.lax.scan(step_fn, state, block_keys)
+            return polyak_fn(state), metrics
+
+        return jax.lax.scan(block, state, keys.reshape(n_envs, per_episode, *keys.shape[1:]))
+
     def train_step(state: TrainState, _) -> tuple[TrainState, dict]:
         key, k_roll, k_grad = jax.random.split(state.key, 3)
         random_actions = state.step * n_envs < config.warmup_episodes
@@ -496,14 +511,10 @@ def make_train(config: TrainConfig) -> Trainer:
             state, reward_metrics = pebble_step(state, k_pebble)
         if learner is not None:  # reward learning first, then policy learning (Algorithm 1)
             k_grad, k_reward = jax.random.split(k_grad)
-            state, reward_metrics = jax.lax.scan(
-                reward_step, state, jax.random.split(k_reward, reward_steps)
+            state, reward_metrics = _updates(
+                reward_step, _reward_polyak, state, k_reward, config.reward_updates_per_episode
             )
-            if config.polyak_every == "step":
-                state = _reward_polyak(state)
-        state, metrics = jax.lax.scan(grad_step, state, jax.random.split(k_grad, grad_steps))
-        if config.polyak_every == "step":
-            state = _polyak(state)
+        state, metrics = _updates(grad_step, _polyak, state, k_grad, config.updates_per_episode)
         metrics = jax.tree.map(jnp.mean, {**metrics, **reward_metrics})
         state = state.replace(
             key=key, step=state.step + 1, env_steps=state.env_steps + steps_per_train_step

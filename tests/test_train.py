@@ -277,3 +277,31 @@ def test_numerics_options_reach_the_products():
     assert np.isfinite(np.asarray(metrics["reward/loss"])).all()
     with pytest.raises(ValueError, match="compute_dtype"):
         pj.make_train(tiny("maze", "hier", compute_dtype="float16"))
+
+
+@pytest.mark.parametrize("mode", ["step", "episode"])
+def test_polyak_every_step_or_episode_moves_targets_a_known_amount(mode):
+    # With every learning rate at 0 the online networks stay put, so targets started at zero
+    # end one training step (2 envs) at (1 - p^n) * online: n = 1 update per training step
+    # ("step") or one per episode collected ("episode", n = num_envs).
+    cfg = tiny("maze", "piper", env_overrides=MAZE_EASY, polyak_every=mode, steps_per_chunk=1)
+    hp = pj.default_hparams("maze", "piper", config=cfg, actor_lr=0.0, critic_lr=0.0, reward_lr=0.0)
+    trainer = pj.make_train(cfg)
+    state = jax.jit(trainer.init)(jax.random.PRNGKey(0), hp)
+    zeros = lambda tree: jax.tree.map(jnp.zeros_like, tree)
+    state = state.replace(
+        low=state.low.replace(target_critic=zeros(state.low.target_critic)),
+        high=state.high.replace(target_critic=zeros(state.high.target_critic)),
+        reward=state.reward.replace(target_params=zeros(state.reward.target_params)),
+    )
+    state = jax.jit(trainer.train_step)(state)[0]
+    n = cfg.num_envs if mode == "episode" else 1
+    for online, target, p in [
+        (state.low.critic, state.low.target_critic, float(hp.polyak)),
+        (state.high.critic, state.high.target_critic, float(hp.polyak)),
+        (state.reward.params, state.reward.target_params, float(hp.reward_polyak)),
+    ]:
+        for o, t in zip(jax.tree.leaves(online), jax.tree.leaves(target), strict=True):
+            np.testing.assert_allclose(
+                np.asarray(t), (1 - p**n) * np.asarray(o), rtol=1e-5, atol=1e-7
+            )

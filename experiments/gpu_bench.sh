@@ -25,6 +25,15 @@ export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1
 out=${OUT:-/tmp/out}
 mkdir -p "$out"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$out/gpu.txt"
+# paper_sweep OUT LOG MEM_FRACTION [sweep options]: `piper-jax sweep` at the paper's preset,
+# seeds 0-4, 50 evaluation episodes, no checkpoints (a bare machine each call): what reproduce
+# and collapse run per process.
+paper_sweep() {
+  local dir=$1 log=$2 mem=$3; shift 3
+  XLA_PYTHON_CLIENT_MEM_FRACTION=$mem timeout "${REPRODUCE_TIMEOUT:-540}" \
+    python3 -m experiments sweep --seeds 0 1 2 3 4 --preset paper --eval-episodes 50 \
+    --checkpoint-every 1000000000 --out "$dir" "$@" >"$log" 2>&1
+}
 case "$what" in
   envs|train|fusion|seeds|stages|memory)
     name=bench_${what}${BENCH_TAG:+_$BENCH_TAG}_gpu  # BENCH_TAG: several runs of one mode per call
@@ -48,10 +57,8 @@ case "$what" in
     nvar=$(echo "$groups" | tr ' ,' '\n\n' | grep -c .)
     for g in $groups; do
       share=$(python3 -c "print(round(0.9 * len('$g'.split(',')) / $nvar, 3))")
-      XLA_PYTHON_CLIENT_MEM_FRACTION=$share timeout "${REPRODUCE_TIMEOUT:-540}" \
-        python3 -m experiments sweep --tasks "$task" --variants ${g//,/ } --seeds 0 1 2 3 4 \
-        --preset paper --num-envs 32 --eval-episodes 50 --checkpoint-every 1000000000 \
-        --out "/tmp/reproduce_${task}_${g//,/_}" "$@" >"$out/reproduce_${task}_${g//,/_}.log" 2>&1 &
+      paper_sweep "/tmp/reproduce_${task}_${g//,/_}" "$out/reproduce_${task}_${g//,/_}.log" \
+        "$share" --tasks "$task" --variants ${g//,/ } --num-envs 32 "$@" &
     done
     wait
     python3 -m experiments report /tmp/reproduce_"$task"_* --out "$out/results"
@@ -66,12 +73,9 @@ case "$what" in
     steps=${COLLAPSE_STEPS:-47040}
     one() {
       local name=$1; shift
-      XLA_PYTHON_CLIENT_MEM_FRACTION=0.18 timeout "${REPRODUCE_TIMEOUT:-540}" \
-        python3 -m experiments sweep --tasks pick_place --variants hier --seeds 0 1 2 3 4 \
-        --preset paper --total-steps "$steps" --eval-every "${COLLAPSE_EVERY:-7840}" \
-        --eval-episodes 50 \
-        --checkpoint-every 1000000000 --overwrite --out "/tmp/collapse_$name" "$@" \
-        >"$out/collapse_$name.log" 2>&1
+      paper_sweep "/tmp/collapse_$name" "$out/collapse_$name.log" 0.18 --tasks pick_place \
+        --variants hier --total-steps "$steps" --eval-every "${COLLAPSE_EVERY:-7840}" \
+        --overwrite "$@"
       cp "/tmp/collapse_$name/pick_place/hier/metrics.jsonl" "$out/collapse_$name.jsonl"
     }
     one as_is --num-envs 32 "$@" &

@@ -25,15 +25,15 @@ METRICS = "metrics.jsonl"
 CHECKPOINTS = "checkpoints"
 
 
-def config_to_json(cfg: pj.TrainConfig) -> dict:
-    """A JSON-able dict of a TrainConfig (tuples become lists)."""
+def config_to_json(cfg) -> dict:
+    """A JSON-able dict of a config dataclass, TrainConfig or an env's (tuples become lists)."""
     return json.loads(json.dumps(dataclasses.asdict(cfg)))
 
 
 def env_config_to_json(env) -> dict:
-    """A JSON-able dict of an env's whole config, defaults included (what `config.json` keeps
-    under "env", and what benchmark rows report as the physics they timed)."""
-    return json.loads(json.dumps(dataclasses.asdict(env.config)))
+    """An env's whole config, defaults included (what `config.json` keeps under "env", and what
+    benchmark rows report as the physics they timed)."""
+    return config_to_json(env.config)
 
 
 def config_from_json(data: dict) -> pj.TrainConfig:

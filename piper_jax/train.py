@@ -56,7 +56,8 @@ class TrainerParts:
     host-loop and stage benchmarks): insert episodes, one reward-model step and its target
     update (PIPER variants and RFLAT; DAC's discriminator and PEBBLE's sessions are not exposed),
     one gradient step of both levels, their target update; how many steps of each; and the
-    levels' network specs (to act with a trained state outside the trainer)."""
+    levels' network specs (to act with a trained state outside the trainer). The steps never
+    update targets themselves: a driver calls the polyak functions when `polyak_every` says."""
 
     insert: Callable[[TrainState, hierarchy.Episode], TrainState]
     reward_step: Callable[[TrainState, jax.Array], tuple[TrainState, dict]] | None
@@ -381,8 +382,6 @@ def make_train(config: TrainConfig) -> Trainer:
             )
             metrics.update({f"high/{m}": v for m, v in hmetrics.items()})
             state = state.replace(high=high)
-        if config.polyak_every == "grad":
-            state = _polyak(state)
         return state, metrics
 
     def _low_update(state: TrainState, k_batch: jax.Array, k_update: jax.Array):
@@ -451,8 +450,6 @@ def make_train(config: TrainConfig) -> Trainer:
         buf = state.high_buffer if high_spec is not None else state.low_buffer
         reward, metrics = learner.update(state.reward, key, buf, state.low, level, state.hparams)
         state = state.replace(reward=reward)
-        if config.polyak_every == "grad":
-            state = _reward_polyak(state)
         return state, {f"reward/{m}": v for m, v in metrics.items()}
 
     def _reward_polyak(state: TrainState) -> TrainState:
@@ -478,20 +475,19 @@ def make_train(config: TrainConfig) -> Trainer:
             )
         return state
 
-    def _updates(step_fn, polyak_fn, state: TrainState, key: jax.Array, per_episode: int):
-        """`per_episode * n_envs` steps of `step_fn`, with the target update that `polyak_every`
-        asks for: after all of them ("step"), after each `per_episode` ("episode"), or inside
-        `step_fn` ("grad")."""
-        keys = jax.random.split(key, per_episode * n_envs)
-        if config.polyak_every != "episode":
-            state, metrics = jax.lax.scan(step_fn, state, keys)
-            return (polyak_fn(state) if config.polyak_every == "step" else state), metrics
+    def _updates(step_fn, polyak_fn, state: TrainState, key: jax.Array, steps: int):
+        """`steps` steps of `step_fn` in blocks, `polyak_fn` after each block: one block of all
+        of them ("step"), one per episode collected ("episode"), or one per step ("grad")."""
+        block = {"step": steps, "episode": steps // n_envs, "grad": 1}[config.polyak_every]
 
-        def block(state: TrainState, block_keys: jax.Array):
+        def run_block(state: TrainState, block_keys: jax.Array):
             state, metrics = jax.lax.scan(step_fn, state, block_keys)
             return polyak_fn(state), metrics
 
-        return jax.lax.scan(block, state, keys.reshape(n_envs, per_episode, *keys.shape[1:]))
+        keys = jax.random.split(key, steps)
+        if block == steps:  # one block: no outer loop in the program
+            return run_block(state, keys)
+        return jax.lax.scan(run_block, state, keys.reshape(steps // block, block, *keys.shape[1:]))
 
     def train_step(state: TrainState, _) -> tuple[TrainState, dict]:
         key, k_roll, k_grad = jax.random.split(state.key, 3)
@@ -512,9 +508,9 @@ def make_train(config: TrainConfig) -> Trainer:
         if learner is not None:  # reward learning first, then policy learning (Algorithm 1)
             k_grad, k_reward = jax.random.split(k_grad)
             state, reward_metrics = _updates(
-                reward_step, _reward_polyak, state, k_reward, config.reward_updates_per_episode
+                reward_step, _reward_polyak, state, k_reward, reward_steps
             )
-        state, metrics = _updates(grad_step, _polyak, state, k_grad, config.updates_per_episode)
+        state, metrics = _updates(grad_step, _polyak, state, k_grad, grad_steps)
         metrics = jax.tree.map(jnp.mean, {**metrics, **reward_metrics})
         state = state.replace(
             key=key, step=state.step + 1, env_steps=state.env_steps + steps_per_train_step

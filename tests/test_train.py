@@ -279,11 +279,12 @@ def test_numerics_options_reach_the_products():
         pj.make_train(tiny("maze", "hier", compute_dtype="float16"))
 
 
-@pytest.mark.parametrize("mode", ["step", "episode"])
-def test_polyak_every_step_or_episode_moves_targets_a_known_amount(mode):
+@pytest.mark.parametrize("mode", ["step", "episode", "grad"])
+def test_polyak_every_moves_targets_a_known_amount(mode):
     # With every learning rate at 0 the online networks stay put, so targets started at zero
     # end one training step (2 envs) at (1 - p^n) * online: n = 1 update per training step
-    # ("step") or one per episode collected ("episode", n = num_envs).
+    # ("step"), one per episode collected ("episode", n = num_envs) or one per gradient step
+    # ("grad", n = updates per episode x num_envs).
     cfg = tiny("maze", "piper", env_overrides=MAZE_EASY, polyak_every=mode, steps_per_chunk=1)
     hp = pj.default_hparams("maze", "piper", config=cfg, actor_lr=0.0, critic_lr=0.0, reward_lr=0.0)
     trainer = pj.make_train(cfg)
@@ -295,11 +296,13 @@ def test_polyak_every_step_or_episode_moves_targets_a_known_amount(mode):
         reward=state.reward.replace(target_params=zeros(state.reward.target_params)),
     )
     state = jax.jit(trainer.train_step)(state)[0]
-    n = cfg.num_envs if mode == "episode" else 1
-    for online, target, p in [
-        (state.low.critic, state.low.target_critic, float(hp.polyak)),
-        (state.high.critic, state.high.target_critic, float(hp.polyak)),
-        (state.reward.params, state.reward.target_params, float(hp.reward_polyak)),
+    per_step = {"step": 1, "episode": cfg.num_envs}
+    sac_n = per_step.get(mode, cfg.updates_per_episode * cfg.num_envs)
+    reward_n = per_step.get(mode, cfg.reward_updates_per_episode * cfg.num_envs)
+    for online, target, p, n in [
+        (state.low.critic, state.low.target_critic, float(hp.polyak), sac_n),
+        (state.high.critic, state.high.target_critic, float(hp.polyak), sac_n),
+        (state.reward.params, state.reward.target_params, float(hp.reward_polyak), reward_n),
     ]:
         for o, t in zip(jax.tree.leaves(online), jax.tree.leaves(target), strict=True):
             np.testing.assert_allclose(

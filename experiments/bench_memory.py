@@ -4,6 +4,9 @@ model, buffers), per task and buffer size, and the seed count that fits a card.
 Sizes are exact: `jax.eval_shape` of `trainer.init`, nothing allocated. With `--measure` (on a
 GPU) it also runs one chunk for `--seeds` vmapped seeds and reads the device's peak bytes in use,
 which adds the working memory of the step (activations, sampled batches, the rollout) to the state.
+With `--program` it reads XLA's own memory plan of the compiled chunk for `--seeds` seeds (from
+shapes only, so on any device, the CPU included), with the state donated, as the command line
+runs it, and without: arguments, outputs, the bytes aliased between them, and temporaries.
 
     python -m experiments.bench_memory --out experiments/results/bench_memory.json
 """
@@ -16,6 +19,7 @@ import jax
 
 import piper_jax as pj
 from experiments import bench_io
+from piper_jax import sharding
 
 COMPONENTS = ("low", "high", "reward", "pebble", "disc", "low_buffer", "high_buffer", "demo_buffer")
 CARDS_GB = {"H100 80GB": 80.0, "H200 141GB": 141.0}
@@ -53,7 +57,7 @@ def measure_peak(task: str, variant: str, seeds: int, **changes) -> dict:
     trainer = pj.make_train(cfg)
     keys, hp = bench_io.seed_batch(cfg, seeds)
     state = jax.jit(jax.vmap(trainer.init))(keys, hp)
-    state, _ = jax.block_until_ready(jax.jit(jax.vmap(trainer.run_chunk))(state))
+    state, _ = jax.block_until_ready(sharding.member_chunk(trainer.run_chunk)(state))
     stats = jax.devices()[0].memory_stats() or {}
     return {
         "task": task,
@@ -61,6 +65,33 @@ def measure_peak(task: str, variant: str, seeds: int, **changes) -> dict:
         "seeds": seeds,
         "peak_gb": stats.get("peak_bytes_in_use", 0) / 1e9,
         "state_gb": _nbytes(state) / 1e9,
+    }
+
+
+def program_memory(task: str, variant: str, seeds: int, donate: bool, **changes) -> dict:
+    """XLA's memory plan of one vmapped chunk program over `seeds` seeds (nothing allocated):
+    its peak is about arguments + outputs - aliased + temporaries."""
+    cfg = pj.task_config(task, variant, **changes)
+    trainer = pj.make_train(cfg)
+    keys, hp = bench_io.seed_batch(cfg, seeds)
+    state = jax.eval_shape(jax.vmap(trainer.init), keys, hp)
+    fn = (
+        sharding.member_chunk(trainer.run_chunk) if donate else jax.jit(jax.vmap(trainer.run_chunk))
+    )
+    stats = fn.lower(state).compile().memory_analysis()
+    gb = {
+        name: getattr(stats, f"{name}_size_in_bytes") / 1e9
+        for name in ("argument", "output", "alias", "temp")
+    }
+    return {
+        "task": task,
+        "variant": variant,
+        "seeds": seeds,
+        "num_envs": cfg.num_envs,
+        "donated": donate,
+        **{f"{name}_gb": round(v, 6) for name, v in gb.items()},
+        "planned_peak_gb": round(gb["argument"] + gb["output"] - gb["alias"] + gb["temp"], 6),
+        "state_gb": round(_nbytes(state) / 1e9, 6),
     }
 
 
@@ -72,7 +103,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--variant", default="piper")
     parser.add_argument("--buffer-episodes", type=int, nargs="+", default=[0, 1000])
     parser.add_argument("--measure", action="store_true", help="also measure peak (GPU)")
+    parser.add_argument(
+        "--program", action="store_true", help="XLA's memory plan of the chunk, donated or not"
+    )
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 16, 64])
+    parser.add_argument("--num-envs", type=int, default=None, help="envs per seed (--program)")
     parser.add_argument("--out", default=None)
     args = parser.parse_args(argv)
     results = bench_io.Results(args.out)
@@ -83,6 +118,11 @@ def main(argv: list[str] | None = None) -> int:
         if args.measure:
             for seeds in args.seeds:
                 results.add(measure_peak(task, args.variant, seeds))
+        if args.program:
+            for seeds in args.seeds:
+                for donate in (False, True):
+                    envs = {"num_envs": args.num_envs} if args.num_envs else {}
+                    results.add(program_memory(task, args.variant, seeds, donate, **envs))
     return 0
 
 

@@ -22,6 +22,7 @@ import numpy as np
 
 import piper_jax as pj
 from experiments import bench_io, run_dir
+from piper_jax import sharding
 
 
 def _head(bench: str, trainer: pj.Trainer, seeds: int) -> dict:
@@ -71,7 +72,7 @@ def bench_chunks(task: str, variant: str, seeds: int, chunks: int, **changes) ->
     t0 = time.perf_counter()
     init = jax.jit(jax.vmap(trainer.init)).lower(keys, hp).compile()
     state = jax.block_until_ready(init(keys, hp))
-    chunk = jax.jit(jax.vmap(trainer.run_chunk)).lower(state).compile()
+    chunk = sharding.member_chunk(trainer.run_chunk).lower(state).compile()
     compile_s = time.perf_counter() - t0
     state, _ = jax.block_until_ready(chunk(state))  # the first chunk: warm-up, not timed
     t1 = time.perf_counter()

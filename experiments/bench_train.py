@@ -21,7 +21,7 @@ import jax.numpy as jnp
 
 import piper_jax as pj
 from experiments import bench_io
-from piper_jax import sac
+from piper_jax import sac, sharding
 
 
 def _timed(fn, *args, repeats: int = 3) -> tuple[float, float, object]:
@@ -140,7 +140,7 @@ def bench_training(
     # the config carries the precision into every traced function
     state = jax.jit(jax.vmap(trainer.init))(keys, hp)
     t0 = time.perf_counter()
-    compiled = jax.jit(jax.vmap(trainer.run_chunk)).lower(state).compile()
+    compiled = sharding.member_chunk(trainer.run_chunk).lower(state).compile()
     compile_s = time.perf_counter() - t0
     state, _ = jax.block_until_ready(compiled(state))
     t0 = time.perf_counter()

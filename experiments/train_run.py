@@ -337,11 +337,8 @@ def loop(r: Run, state: pj.TrainState, start_chunk: int) -> int:
         flush=True,
     )
     t0 = time.perf_counter()
-    mesh = r.mesh
-    chunk_fn = (
-        jax.vmap(trainer.run_chunk) if mesh is None else sharding.sharded(trainer.run_chunk, mesh)
-    )
-    compiled = jax.jit(chunk_fn).lower(state).compile()
+    # the state is donated: `state` is rebound to each chunk's result before it is read again
+    compiled = sharding.member_chunk(trainer.run_chunk, r.mesh).lower(state).compile()
     print(f"compiled in {time.perf_counter() - t0:.1f}s", flush=True)
     ckpt = Checkpoints(r.out)
     writers = _tensorboard_writers(r) if r.tensorboard else None

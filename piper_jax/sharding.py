@@ -7,7 +7,7 @@ are padded with copies of the last member, whose results are dropped.
 
     mesh = member_mesh(jax.devices())
     state = place(pad(state, padded_count(n, mesh.size)), mesh)
-    run = jax.jit(sharded(trainer.run_chunk, mesh))
+    run = member_chunk(trainer.run_chunk, mesh)   # jitted, the state donated
 """
 
 from __future__ import annotations
@@ -69,3 +69,16 @@ def sharded(fn: Callable, mesh: Mesh) -> Callable:
     # No collective runs inside, so the replication type checks (which constants inside
     # `lax.cond` branches trip) add nothing: every value is per device.
     return jax.shard_map(jax.vmap(fn), mesh=mesh, in_specs=spec, out_specs=spec, check_vma=False)
+
+
+def member_chunk(run_chunk: Callable, mesh: Mesh | None = None) -> Callable:
+    """`run_chunk` over the member axis (vmapped, or sharded over `mesh`), jitted with its state
+    donated.
+
+    Donation lets XLA write the new state into the old one's buffers: without it a chunk holds
+    an input and an output copy of every replay buffer, twice the state's memory (what capped
+    the seeds per card when driving a run chunk by chunk). The caller must not read the state
+    it passed in after the call.
+    """
+    fn = jax.vmap(run_chunk) if mesh is None else sharded(run_chunk, mesh)
+    return jax.jit(fn, donate_argnums=0)

@@ -54,6 +54,30 @@ def test_pad_unpad_and_counts():
         sharding.pad(tree, 2)
 
 
+@pytest.mark.parametrize("mesh", [None, "one device"])
+def test_member_chunk_donates_the_state(mesh):
+    """The chunk program writes its new state over the old one (no second copy of the
+    buffers) and still computes per member."""
+
+    def run_chunk(state):
+        return {"buf": state["buf"] + state["n"], "n": state["n"] + 1}, {"m": state["n"].sum()}
+
+    state = {"buf": jnp.zeros((3, 64)), "n": jnp.arange(3.0)}
+    if mesh is not None:
+        mesh = sharding.member_mesh(jax.devices()[:1])
+        state = sharding.place(state, mesh)
+    compiled = sharding.member_chunk(run_chunk, mesh).lower(state).compile()
+    stats = compiled.memory_analysis()
+    assert stats.alias_size_in_bytes >= 3 * 64 * 4  # the buffer is aliased in place
+    old = state
+    state, metrics = compiled(state)
+    assert old["buf"].is_deleted()
+    np.testing.assert_array_equal(state["buf"][:, 0], [0.0, 1.0, 2.0])
+    np.testing.assert_array_equal(metrics["m"], [0.0, 1.0, 2.0])
+    state, _ = compiled(state)
+    np.testing.assert_array_equal(state["buf"][:, -1], [1.0, 3.0, 5.0])
+
+
 def test_hosts_take_interleaved_members_and_their_own_directory():
     members = [("piper", s) for s in range(5)]
     mine, out = Host(1, 2).share(members, "runs/x")

@@ -75,9 +75,7 @@ def program_memory(task: str, variant: str, seeds: int, donate: bool, **changes)
     trainer = pj.make_train(cfg)
     keys, hp = bench_io.seed_batch(cfg, seeds)
     state = jax.eval_shape(jax.vmap(trainer.init), keys, hp)
-    fn = (
-        sharding.member_chunk(trainer.run_chunk) if donate else jax.jit(jax.vmap(trainer.run_chunk))
-    )
+    fn = sharding.member_chunk(trainer.run_chunk, donate=donate)
     stats = fn.lower(state).compile().memory_analysis()
     gb = {
         name: getattr(stats, f"{name}_size_in_bytes") / 1e9
@@ -119,9 +117,9 @@ def main(argv: list[str] | None = None) -> int:
             for seeds in args.seeds:
                 results.add(measure_peak(task, args.variant, seeds))
         if args.program:
+            envs = {"num_envs": args.num_envs} if args.num_envs else {}
             for seeds in args.seeds:
                 for donate in (False, True):
-                    envs = {"num_envs": args.num_envs} if args.num_envs else {}
                     results.add(program_memory(task, args.variant, seeds, donate, **envs))
     return 0
 

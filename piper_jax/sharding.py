@@ -71,14 +71,14 @@ def sharded(fn: Callable, mesh: Mesh) -> Callable:
     return jax.shard_map(jax.vmap(fn), mesh=mesh, in_specs=spec, out_specs=spec, check_vma=False)
 
 
-def member_chunk(run_chunk: Callable, mesh: Mesh | None = None) -> Callable:
+def member_chunk(run_chunk: Callable, mesh: Mesh | None = None, donate: bool = True) -> Callable:
     """`run_chunk` over the member axis (vmapped, or sharded over `mesh`), jitted with its state
     donated.
 
     Donation lets XLA write the new state into the old one's buffers: without it a chunk holds
     an input and an output copy of every replay buffer, twice the state's memory (what capped
     the seeds per card when driving a run chunk by chunk). The caller must not read the state
-    it passed in after the call.
+    it passed in after the call. `donate=False` only serves to measure that difference.
     """
     fn = jax.vmap(run_chunk) if mesh is None else sharded(run_chunk, mesh)
-    return jax.jit(fn, donate_argnums=0)
+    return jax.jit(fn, donate_argnums=0 if donate else ())

@@ -6,8 +6,8 @@
 #   seeds  -> experiments/bench_seeds.py (whole runs vs vmapped seeds, compile included)
 #   stages -> experiments/bench_stages.py (rollout, insert, reward model, SAC timed apart)
 #   memory -> experiments/bench_memory.py (state bytes per seed; --measure for the peak)
-#   reproduce TASK "GROUPS" -> piper-jax sweep at the paper's preset, a process per group of
-#               variants, then piper-jax report
+#   reproduce "TASKS" "GROUPS" -> piper-jax sweep at the paper's preset, a process per task and
+#               group of variants, then piper-jax report per task
 #   collapse -> pick-and-place HIER runs that each change one suspect of the actor collapse
 #               (11 files with gpu.txt: pack them)
 #   evidence -> reproduce maze "piper hier" with an evaluation every 36k env steps
@@ -44,24 +44,34 @@ case "$what" in
     REPRODUCE_TIMEOUT=${EVIDENCE_TIMEOUT:-420} SKIP_WHEELS=1 bash "$0" reproduce maze \
       "${EVIDENCE_VARIANTS:-piper hier}" --eval-every 36000 "$@" ;;
   reproduce)
-    # bash experiments/gpu_bench.sh reproduce TASK "GROUP ..." [sweep options]: the paper's
-    # preset, seeds 0-4. Each GROUP is one process, all groups in parallel on the card (so each
-    # gets a curve even if the call's time runs out); a group joins variants with commas
-    # ("piper,piper_no_v"), which one sweep vmaps into one program where they share it.
+    # bash experiments/gpu_bench.sh reproduce "TASK ..." "GROUP ..." [sweep options]: the
+    # paper's preset, seeds 0-4. Each GROUP of each TASK is one process, all in parallel on the
+    # card (so each gets a curve even if the call's time runs out); a group joins variants with
+    # commas ("piper,piper_no_v"), which one sweep vmaps into one program where they share it.
     # 32 envs per seed (the paper's 10 updates per episode kept): the rollout's cost barely
     # grows with the batch on a GPU (BENCHMARKS.md, stages), so a budget takes fewer calls.
     # Metrics are written after every evaluation, so a cut run keeps what it measured.
-    task=$1; groups=$2; shift 2
-    # Memory: 0.9 of the card split by variants, so a group of four vmapped variants gets four
-    # shares (its buffers are four times one variant's).
+    # EVAL_EVERY_<TASK> (e.g. EVAL_EVERY_HOLLOW=32000) sets a task's --eval-every when several
+    # tasks share a call.
+    tasks=$1; groups=$2; shift 2
+    # Memory: 0.9 of the card split by variants over every task, so a group of four vmapped
+    # variants gets four shares (its buffers are four times one variant's).
     nvar=$(echo "$groups" | tr ' ,' '\n\n' | grep -c .)
-    for g in $groups; do
-      share=$(python3 -c "print(round(0.9 * len('$g'.split(',')) / $nvar, 3))")
-      paper_sweep "/tmp/reproduce_${task}_${g//,/_}" "$out/reproduce_${task}_${g//,/_}.log" \
-        "$share" --tasks "$task" --variants ${g//,/ } --num-envs 32 "$@" &
+    ntask=$(echo "$tasks" | wc -w)
+    for task in $tasks; do
+      every_var=EVAL_EVERY_${task^^}
+      every=${!every_var:+--eval-every ${!every_var}}
+      for g in $groups; do
+        share=$(python3 -c "print(round(0.9 * len('$g'.split(',')) / ($nvar * $ntask), 3))")
+        paper_sweep "/tmp/reproduce_${task}_${g//,/_}" "$out/reproduce_${task}_${g//,/_}.log" \
+          "$share" --tasks "$task" --variants ${g//,/ } --num-envs 32 $every "$@" &
+      done
     done
     wait
-    python3 -m experiments report /tmp/reproduce_"$task"_* --out "$out/results"
+    for task in $tasks; do  # one task: $out/results (as before); several: $out/results_TASK
+      dest=$out/results; [ "$ntask" -gt 1 ] && dest=$out/results_$task
+      python3 -m experiments report /tmp/reproduce_"$task"_* --out "$dest"
+    done
     ;;
   collapse)
     # The pick-and-place low-level actor collapse (RESULTS.md): HIER at the paper's preset,

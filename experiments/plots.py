@@ -32,6 +32,14 @@ def curves(rows: list[dict]) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarr
     return out
 
 
+def _steps_label(x: float, _pos: int) -> str:
+    """Tick text for an env-step count: 0, 500, 50k, 1.5M (full numbers overlap)."""
+    for scale, suffix in ((1e6, "M"), (1e3, "k")):
+        if abs(x) >= scale:
+            return f"{x / scale:g}{suffix}"
+    return f"{x:g}"
+
+
 def success_plot(run_dirs: list[str], path: str, title: str | None = None) -> bool:
     """Writes the success plot of one or more runs; False if matplotlib is missing."""
     try:
@@ -39,6 +47,7 @@ def success_plot(run_dirs: list[str], path: str, title: str | None = None) -> bo
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
+        import matplotlib.ticker
     except ImportError:
         print("matplotlib is not installed (pip install 'piper-jax[plot]'): no plot written")
         return False
@@ -48,6 +57,7 @@ def success_plot(run_dirs: list[str], path: str, title: str | None = None) -> bo
         ax.plot(steps, mean, label=variant)
         ax.fill_between(steps, np.clip(mean - std, 0, 1), np.clip(mean + std, 0, 1), alpha=0.25)
     ax.set(xlabel="environment steps (per seed)", ylabel="success rate", ylim=(-0.02, 1.02))
+    ax.xaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(_steps_label))
     if title:
         ax.set_title(title)
     ax.legend()

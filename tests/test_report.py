@@ -44,3 +44,10 @@ def test_report_tables_final_success_per_task_and_method(tmp_path):
 def test_report_refuses_a_folder_without_runs(tmp_path):
     with pytest.raises(report.UsageError, match="no run directory"):
         report.run([str(tmp_path)], str(tmp_path / "out"))
+
+
+def test_plot_step_ticks_are_short():
+    from experiments.plots import _steps_label
+
+    labels = [_steps_label(x, 0) for x in (0, 500, 50_000, 150_000, 1_500_000)]
+    assert labels == ["0", "500", "50k", "150k", "1.5M"]

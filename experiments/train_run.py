@@ -428,8 +428,9 @@ def _warn_saturated(rows: list[dict], warned: set, action_size: int = 0) -> None
             print(
                 f"piper-jax: warning: the low-level actor of (variant, seed) {member} has "
                 f"entropy {entropy:.0f} at env step {row['env_steps']} ({action_size} action "
-                "dims): its tanh is saturated, so its BC and Q gradients vanish; no run in "
-                "RESULTS.md (pick and place) recovered from this",
+                f"dims; largest pre-tanh mean {row.get('low_pre_tanh_max', float('nan')):.0f}): "
+                "its tanh is saturated, so its BC and Q gradients vanish; no run in "
+                "RESULTS.md (pick and place, hollow) recovered from this",
                 file=sys.stderr,
                 flush=True,
             )

@@ -179,7 +179,7 @@ def actor_loss(
     action, logp = sample_tanh_gaussian(key, mean, log_std)
     q = spec.critic_net.apply(state.critic, x, action).min(axis=-1)
     sac = jnp.mean(alpha * logp - q) + action_l2 * jnp.mean(jnp.sum(action**2, axis=-1))
-    metrics = {"actor_loss": sac, "entropy": -logp.mean()}
+    metrics = {"actor_loss": sac, "entropy": -logp.mean(), **_saturation(spec, mean, log_std)}
     if demo is None:
         return sac, {**metrics, "logp": logp.mean()}
     # Behaviour cloning on the demonstration, only where the demo action beats the policy's
@@ -192,7 +192,24 @@ def actor_loss(
     keep = jax.lax.stop_gradient((q_demo > q_pi).astype(jnp.float32))
     bc = jnp.sum(keep * jnp.sum((pi_d - demo.action) ** 2, axis=-1))
     loss = sac_weight_with_demo * sac + bc_weight * bc
-    return loss, {**metrics, "logp": logp.mean(), "bc_loss": bc, "q_filter_kept": keep.mean()}
+    demo_metrics = {
+        "bc_loss": bc,
+        "q_filter_kept": keep.mean(),
+        "demo_pre_tanh_max": jnp.abs(mean_d).max(),
+        # demo states outside the agent's data sit at the normaliser's clip
+        "demo_input_clipped": jnp.mean(jnp.abs(xd) >= spec.norm_clip),
+    }
+    return loss, {**metrics, "logp": logp.mean(), **demo_metrics}
+
+
+def _saturation(spec: SACSpec, mean: jax.Array, log_std: jax.Array) -> dict:
+    """How far the policy is into its tanh's flat tails: the pre-tanh means' mean and largest
+    magnitude, and the share of log-stds at their lower clip (no gradient reaches those)."""
+    return {
+        "pre_tanh_abs": jnp.abs(mean).mean(),
+        "pre_tanh_max": jnp.abs(mean).max(),
+        "log_std_at_min": jnp.mean(log_std <= spec.log_std_min),
+    }
 
 
 def update(

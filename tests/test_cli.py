@@ -336,7 +336,13 @@ def test_saturated_actor_is_warned_once(capsys):
 
     warned: set = set()
     rows = [
-        {"variant": "hier", "seed": 0, "env_steps": 10, "low_entropy": -242.0},
+        {
+            "variant": "hier",
+            "seed": 0,
+            "env_steps": 10,
+            "low_entropy": -242.0,
+            "low_pre_tanh_max": 812.4,
+        },
         {"variant": "hier", "seed": 1, "env_steps": 10, "low_entropy": -30.0},
         {"variant": "flat", "seed": 0, "env_steps": 10, "low_entropy": 2.0},
     ]
@@ -344,5 +350,6 @@ def test_saturated_actor_is_warned_once(capsys):
     _warn_saturated(rows, warned, action_size=4)
     err = capsys.readouterr().err
     assert err.count("warning") == 1 and "('hier', 0)" in err and "saturated" in err
+    assert "pre-tanh mean 812" in err
     _warn_saturated(rows, set())  # without the action size there is no actor check
     assert "warning" not in capsys.readouterr().err

@@ -50,6 +50,15 @@ def _batch(key, n=8):
     )
 
 
+def test_saturation_metrics_known_answer():
+    mean = jnp.array([[0.0, -3.0], [100.0, 2.0]])
+    log_std = jnp.array([[SPEC.log_std_min, 0.0], [-1.0, SPEC.log_std_min + 0.5]])
+    m = sac._saturation(SPEC, mean, log_std)
+    np.testing.assert_allclose(float(m["pre_tanh_abs"]), 26.25)
+    np.testing.assert_allclose(float(m["pre_tanh_max"]), 100.0)
+    np.testing.assert_allclose(float(m["log_std_at_min"]), 0.25)
+
+
 def test_critic_loss_against_hand_computation():
     state = sac.init(SPEC, jax.random.PRNGKey(1), jnp.float32(0.05))
     batch = _batch(jax.random.PRNGKey(2))

@@ -99,6 +99,9 @@ def test_flat_on_manipulation_with_demo():
     state, metrics = jax.jit(trainer.run_chunk)(state)
     assert np.isfinite(np.asarray(metrics["low/bc_loss"])).all()
     assert 0.0 <= float(metrics["low/q_filter_kept"].mean()) <= 1.0
+    for name in ("low/pre_tanh_abs", "low/pre_tanh_max", "low/demo_pre_tanh_max"):
+        assert np.isfinite(np.asarray(metrics[name])).all() and (metrics[name] >= 0).all()
+    assert 0.0 <= float(metrics["low/demo_input_clipped"].mean()) <= 1.0
 
 
 def test_flat_learns_easy_maze():

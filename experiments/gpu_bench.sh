@@ -10,6 +10,7 @@
 #               group of variants, then piper-jax report per task
 #   collapse -> pick-and-place HIER runs that each change one suspect of the actor collapse
 #               (9 files with gpu.txt: pack them)
+#   precision -> PIPER on the easy maze at the paper's sizes in TF32, float32 and bfloat16
 #   evidence -> reproduce maze "piper hier" with an evaluation every 36k env steps
 #               (EVIDENCE_VARIANTS="piper" runs only those, each group its own process)
 # Usage on the device machine: bash experiments/gpu_bench.sh MODE [extra args]
@@ -94,6 +95,27 @@ case "$what" in
     # polyak_every=episode is answered (RESULTS.md, 2026-12-14: 6 of 10 hierarchical runs
     # collapsed with it); COLLAPSE_POLYAK=1 runs it again beside the others.
     [ -n "${COLLAPSE_POLYAK:-}" ] && one polyak_episode --num-envs 32 --set polyak_every=episode "$@" &
+    wait
+    ;;
+  precision)
+    # Does the matmul precision change learning (#7)? PIPER (PRECISION_VARIANT) on the easy maze
+    # (open layout, goals within 3 cells) with the paper's networks, batches and updates, seeds
+    # 0-2, 16 envs per seed, PRECISION_STEPS env steps, three processes side by side: default
+    # (TF32 on Hopper), float32-highest, bfloat16 compute. Brings back each run's metrics and
+    # log (7 files with gpu.txt); extra arguments go to every process.
+    for p in default highest bf16; do
+      s=matmul_precision=$p
+      [ "$p" = bf16 ] && s=compute_dtype=bfloat16
+      (
+        XLA_PYTHON_CLIENT_MEM_FRACTION=0.3 timeout "${PRECISION_TIMEOUT:-420}" python3 -m \
+          experiments sweep --tasks maze --variants "${PRECISION_VARIANT:-piper}" --seeds 0 1 2 \
+          --preset paper --num-envs 16 --total-steps "${PRECISION_STEPS:-306000}" \
+          --eval-every 18000 --eval-episodes 50 --checkpoint-every 1000000000 --overwrite \
+          --set 'env_overrides=(("layout","open"),("goal_radius_cells",3))' --set "$s" \
+          --out "/tmp/precision_$p" "$@" >"$out/precision_$p.log" 2>&1
+        cp /tmp/precision_"$p"/maze/*/metrics.jsonl "$out/precision_$p.jsonl"
+      ) &
+    done
     wait
     ;;
   *) echo "unknown measurement $what" >&2; exit 2 ;;

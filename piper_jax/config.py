@@ -96,6 +96,10 @@ class TrainConfig:
     # BC term's optimum is an infinite pre-tanh mean; below 1 the demo's actions are clipped to
     # +/- this when stored (BC targets, Q-filter and critic alike). 1.0: as recorded.
     demo_action_clip: float = 1.0
+    # The release adds the demo's transitions to the low level's normaliser statistics when it
+    # loads the demo; off, the normaliser sees only the agent's data, so demo states it never
+    # visits (a lifted cube) sit at the normaliser's clip.
+    demo_in_normalizer: bool = False
     # preferences (PIPER, its ablations and RFLAT)
     reward_batch_size: int = 50  # trajectory pairs per reward-model gradient step
     reward_updates_per_episode: int = 10

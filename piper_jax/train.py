@@ -28,6 +28,7 @@ from piper_jax import pebble as pebble_lib
 from piper_jax.buffers import BufferState
 from piper_jax.config import HParams, TrainConfig
 from piper_jax.hierarchy import LowEpisode
+from piper_jax.normalizer import Normalizer
 from piper_jax.preferences import RewardState
 from piper_jax.reward_learning import make_reward_learner
 
@@ -128,6 +129,14 @@ def _level_specs(config: TrainConfig, env: envs_mjx.Env) -> tuple[sac.SACSpec, s
     high_actions = make_primitives(env).action_size if config.primitives else env.goal_size
     high = sac.SACSpec(action_size=high_actions, **high_range, **common)
     return low, high
+
+
+def _demo_normalizer(norm: Normalizer, demo: LowEpisode) -> Normalizer:
+    """`norm` updated with the demo's (state, goal) inputs: its own goal and, as for the agent's
+    episodes, the next achieved goals (the release's demo loader does the same)."""
+    obs_t = demo.obs[:-1]
+    norm = norm.update(jnp.concatenate([obs_t, demo.goal], -1))
+    return norm.update(jnp.concatenate([obs_t, demo.ag[1:]], -1))
 
 
 def make_train(config: TrainConfig) -> Trainer:
@@ -243,6 +252,8 @@ def make_train(config: TrainConfig) -> Trainer:
             demo_buffer = buffers.add(
                 buffers.init(record, 1), jax.tree.map(lambda x: x[None], record)
             )
+            if use_demo and config.demo_in_normalizer:
+                low = low.replace(normalizer=_demo_normalizer(low.normalizer, record))
         return TrainState(
             low=low,
             high=high,

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from toy import MAZE_EASY, tiny
 
+import envs_mjx
 import piper_jax as pj
 
 
@@ -88,6 +89,18 @@ def test_buffer_fills_with_rollouts(hier_maze):
     # the high level's subgoals lie in [-1, 1] and the stored summed rewards are in [-k, 0]
     assert float(jnp.abs(hb.subgoal_action[:n]).max()) <= 1.0
     assert float(hb.env_reward[:n].min()) >= -env.subgoal_period
+
+
+def test_demo_in_normalizer_adds_the_demo_states_once():
+    env = envs_mjx.make("push")
+    for on, count in ((False, 0), (True, 2 * env.horizon)):
+        trainer = pj.make_train(tiny("push", "flat").with_overrides(demo_in_normalizer=on))
+        state = jax.jit(trainer.init)(jax.random.PRNGKey(0), pj.default_hparams("push"))
+        norm = state.low.normalizer
+        assert int(norm.count) == count
+        if on:  # the demo's mean state, not the agent's (no episode collected yet)
+            obs = state.demo_buffer.data.obs[0, :-1]
+            np.testing.assert_allclose(norm.mean[: obs.shape[-1]], obs.mean(0), rtol=1e-5)
 
 
 def test_flat_on_manipulation_with_demo():

@@ -1,0 +1,104 @@
+"""Actor saturation probe: where does a trained low-level actor sit in its tanh's flat tails?
+
+For each member of a run directory's last checkpoint, the low-level actor's pre-tanh means and
+unclipped log-stds are read on agent states (a sample of the low-level buffer, with the goals
+stored there) and on every step of the run's demonstration (with its goal), together with how
+many of each state's normalised inputs sit at the normaliser's clip. A healthy actor keeps
+|pre-tanh mean| within a few units; one whose entropy has collapsed (RESULTS.md, pick and
+place) shows means in the hundreds, and this says on which states.
+
+    python -m experiments.probe_actor --run runs/pick_place/hier --states 4096
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import jax
+import numpy as np
+
+import piper_jax as pj
+from experiments.evaluate_run import load_latest
+from piper_jax import sac
+from piper_jax.networks import Actor
+
+PERCENTILES = (1, 25, 50, 75, 99)
+
+
+def _read(spec: sac.SACSpec, member: pj.TrainState, obs, goal) -> dict:
+    """Pre-tanh means, unclipped log-stds and clipped-input counts of the actor on (obs, goal)."""
+    raw = Actor(spec.hidden, spec.action_size, spec.activation, -np.inf, np.inf)
+    x = sac.preprocess(spec, member.low.normalizer, obs, goal)
+    mean, log_std = raw.apply(member.low.actor, x)
+    mean, log_std, x = np.asarray(mean), np.asarray(log_std), np.asarray(x)
+    return {
+        "mean": mean,
+        "log_std": log_std,
+        "clipped": (np.abs(x) >= spec.norm_clip).sum(-1),
+        "clipped_dims": sorted(set(np.nonzero(np.abs(x) >= spec.norm_clip)[1].tolist())),
+    }
+
+
+def _summary(read: dict) -> dict:
+    mean = read["mean"]
+    return {
+        "states": int(mean.shape[0]),
+        "pre_tanh_percentiles": np.percentile(mean, PERCENTILES, axis=0).T.round(2).tolist(),
+        "log_std_percentiles": np.percentile(read["log_std"], PERCENTILES, axis=0)
+        .T.round(2)
+        .tolist(),
+        "share_abs_mean_above_5": float(np.mean(np.abs(mean) > 5)),
+        "share_states_with_clipped_input": float(np.mean(read["clipped"] > 0)),
+        "clipped_input_dims": read["clipped_dims"],
+    }
+
+
+def probe(out: str, states: int = 4096, seed: int = 0) -> list[dict]:
+    """One row per member: percentiles per action dimension on agent and demo states, and per
+    demo step its largest |pre-tanh mean| and number of clipped inputs."""
+    trainer, state, record, chunk = load_latest(out)
+    spec = trainer.parts.low_spec
+    rng = np.random.default_rng(seed)
+    rows = []
+    for j, (variant, s) in enumerate(tuple(m) for m in record["members"]):
+        member = jax.tree.map(lambda a, j=j: a[j], state)
+        row = {"variant": variant, "seed": s, "chunk": chunk}
+        if member.low_buffer is not None and int(member.low_buffer.size) > 0:
+            data, n = member.low_buffer.data, int(member.low_buffer.size)
+            obs = np.asarray(data.obs[:n, :-1]).reshape(-1, data.obs.shape[-1])
+            goal = np.asarray(data.goal[:n]).reshape(-1, data.goal.shape[-1])
+            pick = rng.choice(obs.shape[0], min(states, obs.shape[0]), replace=False)
+            row["agent"] = _summary(_read(spec, member, obs[pick], goal[pick]))
+        if member.demo_buffer is not None:
+            demo = member.demo_buffer.data
+            read = _read(spec, member, demo.obs[0, :-1], demo.goal[0])
+            row["demo"] = _summary(read)
+            row["demo_per_step"] = [
+                {"max_abs_pre_tanh": round(float(m), 1), "clipped_inputs": int(c)}
+                for m, c in zip(np.abs(read["mean"]).max(-1), read["clipped"], strict=True)
+            ]
+        rows.append(row)
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="probe_actor", description=__doc__)
+    parser.add_argument("--run", required=True, help="a run directory with checkpoints")
+    parser.add_argument("--states", type=int, default=4096, help="agent states to sample")
+    parser.add_argument("--out", default=None, help="JSON file for the rows")
+    args = parser.parse_args(argv)
+    rows = probe(args.run, args.states)
+    for r in rows:
+        print(json.dumps(r))
+    if args.out:
+        with open(args.out, "w") as f:
+            json.dump(rows, f, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    from envs_mjx import _jax_setup
+
+    _jax_setup.configure()
+    raise SystemExit(main())

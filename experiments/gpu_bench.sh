@@ -9,7 +9,7 @@
 #   reproduce "TASKS" "GROUPS" -> piper-jax sweep at the paper's preset, a process per task and
 #               group of variants, then piper-jax report per task
 #   collapse -> pick-and-place HIER runs that each change one suspect of the actor collapse
-#               (11 files with gpu.txt: pack them)
+#               (13 files with gpu.txt: pack them)
 #   precision -> PIPER on the easy maze at the paper's sizes in TF32, float32 and bfloat16
 #   evidence -> reproduce maze "piper hier" with an evaluation every 36k env steps
 #               (EVIDENCE_VARIANTS="piper" runs only those, each group its own process)
@@ -76,15 +76,16 @@ case "$what" in
     ;;
   collapse)
     # The pick-and-place low-level actor collapse (RESULTS.md): HIER at the paper's preset,
-    # seeds 0-4, COLLAPSE_STEPS env steps, five processes side by side that differ in one
+    # seeds 0-4, COLLAPSE_STEPS env steps, six processes side by side that differ in one
     # suspect each: as is, float32-highest matmuls, 8 envs per seed, demo actions clipped, the
-    # demo's states in the low level's normaliser (the release's loader).
+    # demo's states in the low level's normaliser (the release's loader), the log-std bounded
+    # by tanh instead of clipped (the CPU's lead, RESULTS.md).
     # Brings back each run's metrics (low_entropy per seed and evaluation) and log; extra
     # arguments go to every process.
     steps=${COLLAPSE_STEPS:-47040}
     one() {
       local name=$1; shift
-      paper_sweep "/tmp/collapse_$name" "$out/collapse_$name.log" 0.18 --tasks pick_place \
+      paper_sweep "/tmp/collapse_$name" "$out/collapse_$name.log" 0.15 --tasks pick_place \
         --variants hier --total-steps "$steps" --eval-every "${COLLAPSE_EVERY:-7840}" \
         --overwrite "$@"
       cp "/tmp/collapse_$name/pick_place/hier/metrics.jsonl" "$out/collapse_$name.jsonl"
@@ -94,6 +95,7 @@ case "$what" in
     one envs8 --num-envs 8 "$@" &
     one clip --num-envs 32 --set demo_action_clip=0.999 "$@" &
     one demo_norm --num-envs 32 --set demo_in_normalizer=True "$@" &
+    one tanh_std --num-envs 32 --set log_std_bound=tanh "$@" &
     # polyak_every=episode is answered (RESULTS.md, 2026-12-14: 6 of 10 hierarchical runs
     # collapsed with it); COLLAPSE_POLYAK=1 runs it again beside the others.
     [ -n "${COLLAPSE_POLYAK:-}" ] && one polyak_episode --num-envs 32 --set polyak_every=episode "$@" &

@@ -78,6 +78,7 @@ class TrainConfig:
     activation: str = "relu"
     log_std_min: float = -20.0
     log_std_max: float = 2.0
+    log_std_bound: str = "clip"  # "clip" (the release) or "tanh" (smooth: a gradient everywhere)
     # SAC
     gamma: float = 0.99
     auto_entropy: bool = False
@@ -207,6 +208,10 @@ class TrainConfig:
             raise ValueError(
                 "matmul_precision: expected 'default', 'high' or 'highest', got "
                 f"{self.matmul_precision!r}"
+            )
+        if self.log_std_bound not in ("clip", "tanh"):
+            raise ValueError(
+                f"log_std_bound: expected 'clip' or 'tanh', got {self.log_std_bound!r}"
             )
         if self.polyak_every not in ("step", "episode", "grad"):
             raise ValueError(

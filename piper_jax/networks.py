@@ -45,12 +45,22 @@ class Actor(nn.Module):
     log_std_min: float = -20.0
     log_std_max: float = 2.0
     dtype: Any = jnp.float32
+    # "clip" (the release): no gradient reaches a log-std past either bound, so one pushed out
+    # stays there; "tanh": the bounds approached smoothly, with a gradient everywhere.
+    log_std_bound: str = "clip"
 
     @nn.compact
     def __call__(self, x: jax.Array) -> tuple[jax.Array, jax.Array]:
         out = MLP(self.hidden, 2 * self.action_size, self.activation, self.dtype)(x)
         mean, log_std = jnp.split(out, 2, axis=-1)
-        return mean, jnp.clip(log_std, self.log_std_min, self.log_std_max)
+        return mean, bound_log_std(log_std, self.log_std_min, self.log_std_max, self.log_std_bound)
+
+
+def bound_log_std(raw: jax.Array, lo: float, hi: float, kind: str = "clip") -> jax.Array:
+    """The actor head's raw log-std kept in [lo, hi]: clipped, or squashed smoothly by tanh."""
+    if kind == "tanh":
+        return lo + 0.5 * (hi - lo) * (jnp.tanh(raw) + 1.0)
+    return jnp.clip(raw, lo, hi)
 
 
 class TwinCritic(nn.Module):

@@ -64,6 +64,7 @@ class SACSpec:
     auto_entropy: bool = False
     log_std_min: float = -20.0
     log_std_max: float = 2.0
+    log_std_bound: str = "clip"  # or "tanh" (networks.Actor)
     dtype: str = "float32"  # the networks' compute type ("bfloat16": mixed precision)
 
     @property
@@ -75,6 +76,7 @@ class SACSpec:
             self.log_std_min,
             self.log_std_max,
             jnp.dtype(self.dtype),
+            self.log_std_bound,
         )
 
     @property
@@ -204,11 +206,12 @@ def actor_loss(
 
 def _saturation(spec: SACSpec, mean: jax.Array, log_std: jax.Array) -> dict:
     """How far the policy is into its tanh's flat tails: the pre-tanh means' mean and largest
-    magnitude, and the share of log-stds at their lower clip (no gradient reaches those)."""
+    magnitude, and the shares of log-stds at their bounds (past a clip no gradient reaches them)."""
     return {
         "pre_tanh_abs": jnp.abs(mean).mean(),
         "pre_tanh_max": jnp.abs(mean).max(),
-        "log_std_at_min": jnp.mean(log_std <= spec.log_std_min),
+        "log_std_at_min": jnp.mean(log_std <= spec.log_std_min + 1e-3),
+        "log_std_at_max": jnp.mean(log_std >= spec.log_std_max - 1e-3),
     }
 
 

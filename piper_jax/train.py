@@ -104,6 +104,7 @@ def _level_specs(config: TrainConfig, env: envs_mjx.Env) -> tuple[sac.SACSpec, s
         auto_entropy=config.auto_entropy,
         log_std_min=config.log_std_min,
         log_std_max=config.log_std_max,
+        log_std_bound=config.log_std_bound,
         dtype=config.compute_dtype,
     )
     learned = config.learns_reward  # rewards in (-1, 1) from the tanh reward model

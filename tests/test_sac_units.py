@@ -57,6 +57,25 @@ def test_saturation_metrics_known_answer():
     np.testing.assert_allclose(float(m["pre_tanh_abs"]), 26.25)
     np.testing.assert_allclose(float(m["pre_tanh_max"]), 100.0)
     np.testing.assert_allclose(float(m["log_std_at_min"]), 0.25)
+    np.testing.assert_allclose(float(m["log_std_at_max"]), 0.0)
+
+
+def test_tanh_log_std_bound_is_smooth_and_within_bounds():
+    from piper_jax.networks import bound_log_std
+
+    raw = jnp.array([-40.0, -6.0, 0.0, 3.0, 40.0])
+    for kind in ("clip", "tanh"):
+        out = bound_log_std(raw, -5.0, 2.0, kind)
+        assert float(out.min()) >= -5.0 and float(out.max()) <= 2.0
+    np.testing.assert_allclose(bound_log_std(raw, -5.0, 2.0), [-5.0, -5.0, 0.0, 2.0, 2.0])
+    np.testing.assert_allclose(bound_log_std(jnp.zeros(1), -5.0, 2.0, "tanh"), [-1.5])
+
+    def slope(kind):
+        return jax.vmap(jax.grad(lambda r: bound_log_std(r, -5.0, 2.0, kind)))(raw)
+
+    # past a clip no gradient comes back (-6, 3); the tanh bound still passes one there
+    np.testing.assert_allclose(slope("clip"), [0.0, 0.0, 1.0, 0.0, 0.0])
+    assert (slope("tanh")[1:4] > 0).all()
 
 
 def test_critic_loss_against_hand_computation():

@@ -5,7 +5,10 @@ unclipped log-stds are read on agent states (a sample of the low-level buffer, w
 stored there) and on every step of the run's demonstration (with its goal), together with how
 many of each state's normalised inputs sit at the normaliser's clip. A healthy actor keeps
 |pre-tanh mean| within a few units; one whose entropy has collapsed (RESULTS.md, pick and
-place) shows means in the hundreds, and this says on which states.
+place) shows means in the hundreds, and this says on which states. It also splits the SAC
+actor loss's gradient on the output layer's bias into its entropy and Q terms, per action
+dimension, for the mean and the log-std halves: a negative log-std entry means that term
+pushes the std up.
 
     python -m experiments.probe_actor --run runs/pick_place/hier --states 4096
 """
@@ -16,12 +19,13 @@ import argparse
 import json
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 import piper_jax as pj
 from experiments.evaluate_run import load_latest
 from piper_jax import sac
-from piper_jax.networks import Actor
+from piper_jax.networks import Actor, sample_tanh_gaussian
 
 PERCENTILES = (1, 25, 50, 75, 99)
 
@@ -54,6 +58,42 @@ def _summary(read: dict) -> dict:
     }
 
 
+def loss_term_gradients(
+    spec: sac.SACSpec, member: pj.TrainState, obs, goal, samples: int = 8
+) -> dict:
+    """Gradient of the SAC actor loss's two terms (`alpha logp`, `-min Q`, each weighted as in
+    the loss with a demo) on the actor's output-layer bias, averaged over action samples."""
+    x = sac.preprocess(spec, member.low.normalizer, obs, goal)
+    alpha = jnp.exp(member.low.log_alpha)
+    weight = member.hparams.actor_loss_weight_with_demo
+
+    def terms(params, key):
+        mean, log_std = spec.actor_net.apply(params, x)
+        action, logp = sample_tanh_gaussian(key, mean, log_std)
+        q = spec.critic_net.apply(member.low.critic, x, action).min(axis=-1)
+        return {"entropy": weight * jnp.mean(alpha * logp), "q": weight * jnp.mean(-q)}
+
+    def output_bias(tree):
+        paths = jax.tree_util.tree_leaves_with_path(tree)
+        biases = [v for _, v in paths if v.ndim == 1 and v.shape[0] == 2 * spec.action_size]
+        return biases[-1]
+
+    keys = jax.random.split(jax.random.PRNGKey(0), samples)
+    out = {}
+    for name in ("entropy", "q"):
+
+        def term(params, key, name=name):
+            return terms(params, key)[name]
+
+        grads = [output_bias(jax.grad(term)(member.low.actor, k)) for k in keys]
+        g = np.mean(np.asarray(grads), axis=0)
+        out[name] = {
+            "mean_bias": g[: spec.action_size].tolist(),
+            "log_std_bias": g[spec.action_size :].tolist(),
+        }
+    return out
+
+
 def probe(out: str, states: int = 4096, seed: int = 0) -> list[dict]:
     """One row per member: percentiles per action dimension on agent and demo states, and per
     demo step its largest |pre-tanh mean| and number of clipped inputs."""
@@ -70,6 +110,9 @@ def probe(out: str, states: int = 4096, seed: int = 0) -> list[dict]:
             goal = np.asarray(data.goal[:n]).reshape(-1, data.goal.shape[-1])
             pick = rng.choice(obs.shape[0], min(states, obs.shape[0]), replace=False)
             row["agent"] = _summary(_read(spec, member, obs[pick], goal[pick]))
+            row["agent_loss_term_gradients"] = loss_term_gradients(
+                spec, member, obs[pick], goal[pick]
+            )
         if member.demo_buffer is not None:
             demo = member.demo_buffer.data
             read = _read(spec, member, demo.obs[0, :-1], demo.goal[0])

@@ -56,3 +56,7 @@ def test_actor_probe_reads_agent_and_demo_states(tmp_path):
     assert len(row["demo_per_step"]) == HORIZON
     assert np.array(row["agent"]["pre_tanh_percentiles"]).shape == (4, 5)  # action dims x pcts
     assert 0.0 <= row["demo"]["share_states_with_clipped_input"] <= 1.0
+    for term in ("entropy", "q"):
+        grads = row["agent_loss_term_gradients"][term]
+        assert len(grads["mean_bias"]) == len(grads["log_std_bias"]) == 4
+        assert np.isfinite(grads["log_std_bias"]).all()

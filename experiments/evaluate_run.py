@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 
@@ -31,6 +32,23 @@ def load_latest(out: str, **config_changes) -> tuple[pj.Trainer, pj.TrainState, 
     state = ckpt.restore(chunk, like)
     ckpt.close()
     return trainer, state, record, chunk
+
+
+def probe_parser(prog: str, description: str | None) -> argparse.ArgumentParser:
+    """The command line shared by the checkpoint probes: --run DIR and --out FILE."""
+    parser = argparse.ArgumentParser(prog=prog, description=description)
+    parser.add_argument("--run", required=True, help="a run directory with checkpoints")
+    parser.add_argument("--out", default=None, help="JSON file for the rows")
+    return parser
+
+
+def write_rows(rows: list[dict], out: str | None) -> None:
+    """Prints one JSON line per row and, with `out`, writes them all to that JSON file."""
+    for r in rows:
+        print(json.dumps(r))
+    if out:
+        with open(out, "w") as f:
+            json.dump(rows, f, indent=1)
 
 
 def run(out: str, episodes: int, seed: int = 12345) -> int:

@@ -15,15 +15,12 @@ pushes the std up.
 
 from __future__ import annotations
 
-import argparse
-import json
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 import piper_jax as pj
-from experiments.evaluate_run import load_latest
+from experiments.evaluate_run import load_latest, probe_parser, write_rows
 from piper_jax import sac
 from piper_jax.networks import Actor, sample_tanh_gaussian
 
@@ -126,17 +123,10 @@ def probe(out: str, states: int = 4096, seed: int = 0) -> list[dict]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="probe_actor", description=__doc__)
-    parser.add_argument("--run", required=True, help="a run directory with checkpoints")
+    parser = probe_parser("probe_actor", __doc__)
     parser.add_argument("--states", type=int, default=4096, help="agent states to sample")
-    parser.add_argument("--out", default=None, help="JSON file for the rows")
     args = parser.parse_args(argv)
-    rows = probe(args.run, args.states)
-    for r in rows:
-        print(json.dumps(r))
-    if args.out:
-        with open(args.out, "w") as f:
-            json.dump(rows, f, indent=1)
+    write_rows(probe(args.run, args.states), args.out)
     return 0
 
 

@@ -13,15 +13,12 @@ start (`fixed_positions=True`), where every reset starts where the demo started.
 
 from __future__ import annotations
 
-import argparse
-import json
-
 import jax
 import numpy as np
 
 import piper_jax as pj
 from experiments.errors import UsageError
-from experiments.evaluate_run import load_latest
+from experiments.evaluate_run import load_latest, probe_parser, write_rows
 from piper_jax import hierarchy, sac
 
 
@@ -86,17 +83,10 @@ def probe(out: str, episodes: int, seed: int = 7) -> list[dict]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="probe_subgoals", description=__doc__)
-    parser.add_argument("--run", required=True, help="a run directory with checkpoints")
+    parser = probe_parser("probe_subgoals", __doc__)
     parser.add_argument("--episodes", type=int, default=8)
-    parser.add_argument("--out", default=None, help="JSON file for the rows")
     args = parser.parse_args(argv)
-    rows = probe(args.run, args.episodes)
-    for r in rows:
-        print(json.dumps(r))
-    if args.out:
-        with open(args.out, "w") as f:
-            json.dump(rows, f, indent=1)
+    write_rows(probe(args.run, args.episodes), args.out)
     return 0
 
 

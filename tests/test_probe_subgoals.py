@@ -8,19 +8,25 @@ from experiments.cli import main
 HORIZON, K = 21, 7  # three windows: the demo grasps, carries, then holds the cube at the goal
 
 
-def test_probe_reports_each_member(tmp_path):
-    out = str(tmp_path / "run")
+def _toy_run(out: str, seeds: list[str], steps: int, fixed: bool) -> None:
+    """A toy hierarchical pick-and-place run with one checkpoint at its end."""
+    env = f"[['horizon',{HORIZON}],['subgoal_period',{K}]" + (
+        ",['fixed_positions',True]]" if fixed else "]"
+    )
     toy = [
-        "train", "--task", "pick_place", "--variant", "hier", "--seeds", "0", "1",
-        "--total-steps", str(2 * 2 * HORIZON), "--eval-every", str(2 * 2 * HORIZON),
-        "--checkpoint-every", str(2 * 2 * HORIZON), "--eval-episodes", "1", "--num-envs", "2",
+        "train", "--task", "pick_place", "--variant", "hier", "--seeds", *seeds,
+        "--total-steps", str(steps), "--eval-every", str(steps),
+        "--checkpoint-every", str(steps), "--eval-episodes", "1", "--num-envs", "2",
         "--set", "hidden=[16]", "--set", "low_batch_size=16", "--set", "high_batch_size=8",
         "--set", "demo_batch_size=4", "--set", "updates_per_episode=1",
-        "--set", "demo_candidates=2", "--set",
-        f"env_overrides=[['horizon',{HORIZON}],['subgoal_period',{K}],['fixed_positions',True]]",
-        "--out", out,
+        "--set", "demo_candidates=2", "--set", f"env_overrides={env}", "--out", out,
     ]  # fmt: skip
     assert main(toy) == 0
+
+
+def test_probe_reports_each_member(tmp_path):
+    out = str(tmp_path / "run")
+    _toy_run(out, ["0", "1"], 2 * 2 * HORIZON, fixed=True)
     rows = probe_subgoals.probe(out, episodes=2)
     assert [(r["variant"], r["seed"]) for r in rows] == [("hier", 0), ("hier", 1)]
     for r in rows:
@@ -39,17 +45,7 @@ def test_actor_probe_reads_agent_and_demo_states(tmp_path):
     from experiments import probe_actor
 
     out = str(tmp_path / "run")
-    toy = [
-        "train", "--task", "pick_place", "--variant", "hier", "--seeds", "3",
-        "--total-steps", str(2 * HORIZON), "--eval-every", str(2 * HORIZON),
-        "--checkpoint-every", str(2 * HORIZON), "--eval-episodes", "1", "--num-envs", "2",
-        "--set", "hidden=[16]", "--set", "low_batch_size=16", "--set", "high_batch_size=8",
-        "--set", "demo_batch_size=4", "--set", "updates_per_episode=1",
-        "--set", "demo_candidates=2", "--set",
-        f"env_overrides=[['horizon',{HORIZON}],['subgoal_period',{K}]]",
-        "--out", out,
-    ]  # fmt: skip
-    assert main(toy) == 0
+    _toy_run(out, ["3"], 2 * HORIZON, fixed=False)
     (row,) = probe_actor.probe(out, states=16)
     assert (row["variant"], row["seed"]) == ("hier", 3)
     assert row["agent"]["states"] == 16 and row["demo"]["states"] == HORIZON

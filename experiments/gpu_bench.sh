@@ -85,7 +85,7 @@ case "$what" in
     steps=${COLLAPSE_STEPS:-47040}
     one() {
       local name=$1; shift
-      paper_sweep "/tmp/collapse_$name" "$out/collapse_$name.log" 0.15 --tasks pick_place \
+      paper_sweep "/tmp/collapse_$name" "$out/collapse_$name.log" 0.12 --tasks pick_place \
         --variants hier --total-steps "$steps" --eval-every "${COLLAPSE_EVERY:-7840}" \
         --overwrite "$@"
       cp "/tmp/collapse_$name/pick_place/hier/metrics.jsonl" "$out/collapse_$name.jsonl"
@@ -111,12 +111,11 @@ case "$what" in
       s=matmul_precision=$p
       [ "$p" = bf16 ] && s=compute_dtype=bfloat16
       (
-        XLA_PYTHON_CLIENT_MEM_FRACTION=0.3 timeout "${PRECISION_TIMEOUT:-420}" python3 -m \
-          experiments sweep --tasks maze --variants "${PRECISION_VARIANT:-piper}" --seeds 0 1 2 \
-          --preset paper --num-envs 16 --total-steps "${PRECISION_STEPS:-306000}" \
-          --eval-every 18000 --eval-episodes 50 --checkpoint-every 1000000000 --overwrite \
-          --set 'env_overrides=(("layout","open"),("goal_radius_cells",3))' --set "$s" \
-          --out "/tmp/precision_$p" "$@" >"$out/precision_$p.log" 2>&1
+        REPRODUCE_TIMEOUT=${PRECISION_TIMEOUT:-420} paper_sweep "/tmp/precision_$p" \
+          "$out/precision_$p.log" 0.3 --tasks maze --variants "${PRECISION_VARIANT:-piper}" \
+          --seeds 0 1 2 --num-envs 16 --total-steps "${PRECISION_STEPS:-306000}" \
+          --eval-every 18000 --overwrite --set "$s" \
+          --set 'env_overrides=(("layout","open"),("goal_radius_cells",3))' "$@"
         cp /tmp/precision_"$p"/maze/*/metrics.jsonl "$out/precision_$p.jsonl"
       ) &
     done

@@ -132,12 +132,14 @@ def _level_specs(config: TrainConfig, env: envs_mjx.Env) -> tuple[sac.SACSpec, s
     return low, high
 
 
-def _demo_normalizer(norm: Normalizer, demo: LowEpisode) -> Normalizer:
-    """`norm` updated with the demo's (state, goal) inputs: its own goal and, as for the agent's
-    episodes, the next achieved goals (the release's demo loader does the same)."""
-    obs_t = demo.obs[:-1]
-    norm = norm.update(jnp.concatenate([obs_t, demo.goal], -1))
-    return norm.update(jnp.concatenate([obs_t, demo.ag[1:]], -1))
+def _low_normalizer_update(
+    norm: Normalizer, obs: jax.Array, goal: jax.Array, ag: jax.Array
+) -> Normalizer:
+    """`norm` updated with an episode's low-level inputs (`[..., T+1 or T, size]`): each state
+    with the goal it was given and with the next achieved goal (what HER relabels towards)."""
+    obs_t = obs[..., :-1, :]
+    norm = norm.update(jnp.concatenate([obs_t, goal], -1))
+    return norm.update(jnp.concatenate([obs_t, ag[..., 1:, :]], -1))
 
 
 def make_train(config: TrainConfig) -> Trainer:
@@ -253,8 +255,9 @@ def make_train(config: TrainConfig) -> Trainer:
             demo_buffer = buffers.add(
                 buffers.init(record, 1), jax.tree.map(lambda x: x[None], record)
             )
-            if use_demo and config.demo_in_normalizer:
-                low = low.replace(normalizer=_demo_normalizer(low.normalizer, record))
+            if use_demo and config.demo_in_normalizer:  # as the release's demo loader does
+                norm = _low_normalizer_update(low.normalizer, record.obs, record.goal, record.ag)
+                low = low.replace(normalizer=norm)
         return TrainState(
             low=low,
             high=high,
@@ -344,9 +347,7 @@ def make_train(config: TrainConfig) -> Trainer:
 
     def _update_normalizers(state: TrainState, ep: hierarchy.Episode) -> TrainState:
         if learns_low:
-            obs_t = ep.obs[:, :-1]
-            low_norm = state.low.normalizer.update(jnp.concatenate([obs_t, ep.low_goal], -1))
-            low_norm = low_norm.update(jnp.concatenate([obs_t, ep.ag[:, 1:]], -1))
+            low_norm = _low_normalizer_update(state.low.normalizer, ep.obs, ep.low_goal, ep.ag)
             state = state.replace(low=state.low.replace(normalizer=low_norm))
         if high_spec is None:
             return state

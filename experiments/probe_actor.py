@@ -22,7 +22,7 @@ import numpy as np
 import piper_jax as pj
 from experiments.evaluate_run import load_latest, probe_parser, write_rows
 from piper_jax import sac
-from piper_jax.networks import Actor, sample_tanh_gaussian
+from piper_jax.networks import Actor
 
 PERCENTILES = (1, 25, 50, 75, 99)
 
@@ -65,9 +65,7 @@ def loss_term_gradients(
     weight = member.hparams.actor_loss_weight_with_demo
 
     def terms(params, key):
-        mean, log_std = spec.actor_net.apply(params, x)
-        action, logp = sample_tanh_gaussian(key, mean, log_std)
-        q = spec.critic_net.apply(member.low.critic, x, action).min(axis=-1)
+        *_, logp, q = sac.policy_sample(spec, params, member.low.critic, x, key)
         return {"entropy": weight * jnp.mean(alpha * logp), "q": weight * jnp.mean(-q)}
 
     def output_bias(tree):

@@ -163,6 +163,17 @@ def critic_loss(
     return loss, {"critic_loss": loss, "q_mean": q.mean(), "target_mean": target.mean()}
 
 
+def policy_sample(
+    spec: SACSpec, actor_params, critic_params, x: jax.Array, key: jax.Array
+) -> tuple[jax.Array, ...]:
+    """(mean, log_std, action, logp, min Q) of one reparameterised action per input row: the
+    pieces of the SAC actor loss (`experiments/probe_actor.py` splits its terms with them)."""
+    mean, log_std = spec.actor_net.apply(actor_params, x)
+    action, logp = sample_tanh_gaussian(key, mean, log_std)
+    q = spec.critic_net.apply(critic_params, x, action).min(axis=-1)
+    return mean, log_std, action, logp, q
+
+
 def actor_loss(
     spec: SACSpec,
     actor_params,
@@ -177,9 +188,7 @@ def actor_loss(
 ) -> tuple[jax.Array, dict]:
     """SAC's `alpha logp - min Q`, plus an L2 action penalty and the Q-filtered BC term."""
     x = preprocess(spec, state.normalizer, batch.obs, batch.goal)
-    mean, log_std = spec.actor_net.apply(actor_params, x)
-    action, logp = sample_tanh_gaussian(key, mean, log_std)
-    q = spec.critic_net.apply(state.critic, x, action).min(axis=-1)
+    mean, log_std, action, logp, q = policy_sample(spec, actor_params, state.critic, x, key)
     sac = jnp.mean(alpha * logp - q) + action_l2 * jnp.mean(jnp.sum(action**2, axis=-1))
     metrics = {"actor_loss": sac, "entropy": -logp.mean(), **_saturation(spec, mean, log_std)}
     if demo is None:

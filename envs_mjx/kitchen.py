@@ -16,14 +16,22 @@ Observation (26-d, float32): arm and finger joint positions (9), their velocitie
 grasp-site position (3), the handle position (3), the door angle and angular velocity (2).
 
 Goal space (4-d), shared by achieved goals, desired goals and subgoals:
-`[hand x, hand y, hand z, door_angle_scale * door angle]` with the hand at the grasp site between
-the finger pads and `door_angle_scale` = 0.25 m/rad. The desired goal is the handle's position when
-the door stands at the target (-0.75 rad) and the scaled target angle, so the goal is met by the
-hand holding the handle of a door opened to the target. Success (and sparse reward 0) is
-`||achieved - desired|| <= eps` with eps = 0.08: with the hand on the handle (0.277 m from the
-hinge) that means the door within about 0.21 rad of the target (D4RL counts 0.3 rad); with the door
-exactly at the target, the hand within 8 cm of the handle. `state.metrics["door_angle"]` reports
-the angle and `state.metrics["door_open"]` D4RL's criterion (|angle - target| <= 0.3 rad).
+`[hand - handle (x, y, z), door_angle_scale * door angle]`, the grasp site (between the finger
+pads) relative to the handle, and `door_angle_scale` = 0.25 m/rad. The desired goal is
+`[0, 0, 0, door_angle_scale * target]` (target -0.75 rad): the hand on the handle of a door opened
+to the target. Success (and sparse reward 0) is `||achieved - desired|| <= eps` with eps = 0.08:
+with the hand on the handle that means the door within 0.32 rad of the target (D4RL counts 0.3
+rad); with the door exactly at the target, the hand within 8 cm of the handle.
+`state.metrics["door_angle"]` reports the angle and `state.metrics["door_open"]` D4RL's criterion
+(|angle - target| <= 0.3 rad).
+
+`goal_frame="world"` gives the first version's goal, `[hand x, y, z, door_angle_scale * door
+angle]` with the handle's position at the open door as the desired hand position. That goal has a
+trap: the hand passes through the door (only the pads and palm collide, with the handle), so a hand
+parked at the open handle's position with the door shut is 0.1875 from the goal, closer than a hand
+on the closed handle (0.276), and every way to success first moves away from the goal. Measured at
+the paper's size, PIPER's high level settled on that side (RESULTS.md); in the handle's frame a hand
+off the handle is always farther from the goal than a hand on it.
 
 Dense reward (SAC-Dense baseline): `-||hand - handle|| - |door angle - target|` (metres plus
 radians), which first pulls the hand to the handle and then rewards opening the door to the target.
@@ -67,6 +75,9 @@ HOME_QPOS = np.array([0.0, -math.pi / 4, 0.0, -3 * math.pi / 4, 0.0, math.pi / 2
 HINGE_POS = (0.7, 0.1, 0.7)
 HANDLE_LOCAL = (-0.06, -0.27, 0.0)
 DOOR_RANGE = (-2.094, 0.0)
+GOAL_FRAMES = ("handle", "world")
+# Subgoal box of the hand's offset from the handle in the "handle" goal frame (metres).
+HAND_OFFSET_RANGE = ((-0.45, -0.35, -0.30), (0.15, 0.35, 0.20))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -78,6 +89,7 @@ class KitchenConfig(EnvConfig):
     distance_threshold: float = 0.08
     door_target: float = -0.75  # rad; opening is negative
     door_angle_scale: float = 0.25  # metres of goal distance per radian of door angle
+    goal_frame: str = "handle"  # the hand part of goals: "handle" (relative to it) or "world"
     door_tolerance: float = 0.3  # rad; D4RL's task criterion, reported as metrics["door_open"]
     arm_noise: float = 0.1  # rad; uniform noise on the arm joints at reset
     grasp_pitch: float = 0.5  # rad the demo tilts the approach axis down (wrist-limit margin)
@@ -216,21 +228,35 @@ class Kitchen(Env):
         self._robot_high = np.concatenate([ARM_HIGH, [FINGER_MAX, FINGER_MAX]])
         self._finish_init(mj_model)
 
+        if config.goal_frame not in GOAL_FRAMES:
+            raise ValueError(
+                f"goal_frame={config.goal_frame!r}: expected one of {', '.join(GOAL_FRAMES)}"
+            )
         target = config.door_target
         c, s = math.cos(target), math.sin(target)
         rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        handle = np.asarray(HINGE_POS) + rot @ np.asarray(HANDLE_LOCAL)
-        self._desired_goal = np.concatenate([handle, [config.door_angle_scale * target]]).astype(
-            np.float32
-        )
+        open_handle = np.asarray(HINGE_POS) + rot @ np.asarray(HANDLE_LOCAL)
         self.goal_size = 4
         self.observation_size = 26
         self.action_size = 9
         scaled_door = [config.door_angle_scale * DOOR_RANGE[0], config.door_angle_scale * 0.0]
         # The hand's workspace around the microwave (the handle sweeps x 0.42-0.64, y -0.17-0.29
-        # at z 0.70 over the door's range) and the door's whole range, scaled.
-        self.subgoal_low = np.array([0.30, -0.35, 0.45, scaled_door[0]], np.float32)
-        self.subgoal_high = np.array([0.80, 0.35, 0.95, scaled_door[1]], np.float32)
+        # at z 0.70 over the door's range), in world coordinates: RAPS's reach targets.
+        self.hand_low = np.array([0.30, -0.35, 0.45], np.float32)
+        self.hand_high = np.array([0.80, 0.35, 0.95], np.float32)
+        if config.goal_frame == "handle":
+            hand_goal = np.zeros(3)
+            # Offsets of the hand from the handle: the start (about -0.34, 0.19, -0.25 from the
+            # closed handle) and the handle itself, with room around both.
+            offset_low, offset_high = HAND_OFFSET_RANGE
+        else:
+            hand_goal = open_handle
+            offset_low, offset_high = self.hand_low, self.hand_high
+        self._desired_goal = np.concatenate([hand_goal, [config.door_angle_scale * target]]).astype(
+            np.float32
+        )
+        self.subgoal_low = np.array([*offset_low, scaled_door[0]], np.float32)
+        self.subgoal_high = np.array([*offset_high, scaled_door[1]], np.float32)
 
     # ----- the task's pieces ----------------------------------------------------------------
     def _reset_data(self, key: jax.Array) -> tuple[mjx.Data, jax.Array, dict[str, Any]]:
@@ -269,6 +295,8 @@ class Kitchen(Env):
                 jnp.stack([angle, speed]),
             ]
         )
+        if self.config.goal_frame == "handle":
+            hand = hand - handle
         achieved = jnp.concatenate([hand, (self.config.door_angle_scale * angle)[None]])
         return {
             "observation": observation.astype(jnp.float32),

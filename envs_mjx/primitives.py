@@ -115,8 +115,8 @@ def _kitchen(env: Env) -> Primitives:
         arm = jnp.where(index == 0, reach[:7], 0.0)
         return jnp.concatenate([arm, jnp.stack([finger, finger])]).astype(jnp.float32)
 
-    lo, hi = np.asarray(env.subgoal_low), np.asarray(env.subgoal_high)
-    return Primitives(("ee_reach", "ee_open", "ee_close"), lo[:3], hi[:3], controller)
+    # reach targets are world positions, whatever frame the goals use
+    return Primitives(("ee_reach", "ee_open", "ee_close"), env.hand_low, env.hand_high, controller)
 
 
 _LIBRARIES: dict[str, Callable[[Env], Primitives]] = {

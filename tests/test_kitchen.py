@@ -130,7 +130,8 @@ def test_reset_shapes_and_dtypes(env, states):
     # The observation carries the hand and door that the achieved goal is made of.
     observation = np.asarray(obs["observation"])
     achieved = np.asarray(obs["achieved_goal"])
-    np.testing.assert_allclose(achieved[:, :3], observation[:, 18:21])
+    # the default goal frame: the hand relative to the handle
+    np.testing.assert_allclose(achieved[:, :3], observation[:, 18:21] - observation[:, 21:24])
     np.testing.assert_allclose(achieved[:, 3], env.config.door_angle_scale * observation[:, 24])
 
 
@@ -184,6 +185,31 @@ def test_action_is_a_joint_velocity(env, step_fn, states):
     assert np.all(moved < 1.2 * kitchen.MAX_VELOCITY[0] * env.dt)
     others = np.asarray(nxt.data.qpos[:, 1:7] - states.data.qpos[:, 1:7])
     assert np.all(np.abs(others) < 0.02)
+
+
+def test_goal_frames_and_the_world_frames_trap(env, states):
+    """A hand parked where the open door's handle would be, with the door shut, must not be
+    nearer the goal than a hand on the closed handle (the world frame's trap, RESULTS.md)."""
+    world = kitchen.Kitchen(kitchen.KitchenConfig(goal_frame="world"))
+    observation = np.asarray(states.obs["observation"])[0]
+    closed_handle = observation[21:24]
+    open_handle = world._desired_goal[:3]
+    scaled_target = env.config.door_angle_scale * env.config.door_target
+
+    def distances(goal_of_hand, desired):
+        # [hand at the open handle's place, hand on the closed handle], door shut in both
+        parked, on_handle = (np.append(goal_of_hand(h), 0.0) for h in (open_handle, closed_handle))
+        return np.linalg.norm(parked - desired), np.linalg.norm(on_handle - desired)
+
+    parked, on_handle = distances(lambda h: h, world._desired_goal)
+    assert parked == pytest.approx(abs(scaled_target), abs=1e-6) and parked < on_handle
+    parked, on_handle = distances(lambda h: h - closed_handle, env._desired_goal)
+    assert on_handle == pytest.approx(abs(scaled_target), abs=1e-6) and on_handle < parked
+    np.testing.assert_allclose(env._desired_goal, [0.0, 0.0, 0.0, scaled_target])
+    assert np.all(world.subgoal_low <= world._desired_goal)
+    assert np.all(world._desired_goal <= world.subgoal_high)
+    with pytest.raises(ValueError, match="goal_frame"):
+        kitchen.Kitchen(kitchen.KitchenConfig(goal_frame="hand"))
 
 
 def test_dense_reward(env, states):

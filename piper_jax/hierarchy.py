@@ -83,6 +83,11 @@ def subgoal_progress(ep: Episode, k: int, reward_fn) -> tuple[jax.Array, jax.Arr
     return reached, distance
 
 
+def final_distance(ep: Episode) -> jax.Array:
+    """How far each episode ended from its task goal, in goal units, `[...]`."""
+    return jnp.linalg.norm(ep.ag[..., -1, :] - ep.desired_goal, axis=-1)
+
+
 def subgoal_scale(env: Env) -> tuple[jax.Array, jax.Array]:
     """(centre, half-range) mapping a high-level action in [-1, 1] to goal coordinates."""
     low = np.asarray(env.subgoal_low, np.float32)

@@ -541,16 +541,22 @@ def make_train(config: TrainConfig) -> Trainer:
             metrics["high/subgoal_distance"] = distance.mean()
         return state, metrics
 
+    def _eval_episodes(state: TrainState, key: jax.Array) -> hierarchy.Episode:
+        return _rollout(state, key, jnp.bool_(False), True, config.eval_episodes)
+
     def evaluate(state: TrainState, key: jax.Array) -> jax.Array:
         """Success of the deterministic policies on `eval_episodes` fresh episodes, `[episodes]`."""
-        ep = _rollout(state, key, jnp.bool_(False), True, config.eval_episodes)
-        return ep.success
+        return _eval_episodes(state, key).success
 
     def run_chunk(state: TrainState) -> tuple[TrainState, dict]:
         state, metrics = jax.lax.scan(train_step, state, None, length=config.steps_per_chunk)
         key, k_eval = jax.random.split(state.key)
         state = state.replace(key=key)
-        metrics["eval_success"] = evaluate(state, k_eval).mean()
+        ep = _eval_episodes(state, k_eval)
+        metrics["eval_success"] = ep.success.mean()
+        # Where the deterministic policy ends, in goal units: a plateau above the success
+        # threshold is a local optimum of the goal distance (the kitchen's first goal space).
+        metrics["eval/final_distance"] = hierarchy.final_distance(ep).mean()
         return state, metrics
 
     def train(key: jax.Array, hparams: HParams) -> tuple[TrainState, dict]:

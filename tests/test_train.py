@@ -8,6 +8,7 @@ from toy import MAZE_EASY, tiny
 
 import envs_mjx
 import piper_jax as pj
+from piper_jax import hierarchy
 
 
 @pytest.fixture(scope="module")
@@ -36,6 +37,25 @@ def test_run_chunk_matches_python_loop(hier_maze):
     assert metrics["low/critic_loss"].shape == (trainer.config.steps_per_chunk,)
     assert np.isfinite(np.asarray(metrics["high/critic_loss"])).all()
     assert 0.0 <= float(metrics["eval_success"]) <= 1.0
+    assert metrics["eval/final_distance"].shape == ()
+    assert float(metrics["eval/final_distance"]) >= 0.0
+
+
+def test_final_distance_reads_the_last_achieved_goal():
+    """Two episodes of 3 steps: one ends on its goal, one 5 units off (a 3-4-5 triangle)."""
+    ag = jnp.asarray([[[9.0, 9.0], [7.0, 7.0], [1.0, 2.0]], [[0.0, 0.0], [1.0, 1.0], [3.0, 4.0]]])
+    ep = hierarchy.Episode(
+        obs=jnp.zeros((2, 3, 1)),
+        ag=ag,
+        low_goal=jnp.zeros((2, 2, 2)),
+        action=jnp.zeros((2, 2, 1)),
+        desired_goal=jnp.asarray([[1.0, 2.0], [0.0, 0.0]]),
+        subgoal_action=jnp.zeros((2, 1, 2)),
+        env_reward=jnp.zeros((2, 2)),
+        tested=jnp.zeros((2, 1), bool),
+        success=jnp.asarray([True, False]),
+    )
+    np.testing.assert_allclose(np.asarray(hierarchy.final_distance(ep)), [0.0, 5.0])
 
 
 def test_seeds_differ_and_vmap_runs(hier_maze):

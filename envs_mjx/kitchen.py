@@ -29,9 +29,9 @@ rad); with the door exactly at the target, the hand within 8 cm of the handle.
 angle]` with the handle's position at the open door as the desired hand position. That goal has a
 trap: the hand passes through the door (only the pads and palm collide, with the handle), so a hand
 parked at the open handle's position with the door shut is 0.1875 from the goal, closer than a hand
-on the closed handle (0.276), and every way to success first moves away from the goal. Measured at
-the paper's size, PIPER's high level settled on that side (RESULTS.md); in the handle's frame a hand
-off the handle is always farther from the goal than a hand on it.
+on the closed handle (0.276), and every way to success first moves away from the goal. At the
+paper's size PIPER never succeeded with it (RESULTS.md; where its hand ended was not recorded). In
+the handle's frame a hand off the handle is always farther from the goal than a hand on it.
 
 Dense reward (SAC-Dense baseline): `-||hand - handle|| - |door angle - target|` (metres plus
 radians), which first pulls the hand to the handle and then rewards opening the door to the target.

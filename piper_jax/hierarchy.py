@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from envs_mjx import Env
+from envs_mjx import Env, goal_distance
 from envs_mjx.primitives import Primitives
 from piper_jax import sac
 
@@ -79,13 +79,13 @@ def subgoal_progress(ep: Episode, k: int, reward_fn) -> tuple[jax.Array, jax.Arr
     (a feasibility check: the low level has k steps to cover it). Both `[..., n]`."""
     subgoal = ep.low_goal[..., ::k, :]
     reached = reward_fn(ep.ag[..., k::k, :], subgoal) == 0
-    distance = jnp.linalg.norm(subgoal - ep.ag[..., :-1:k, :], axis=-1)
+    distance = goal_distance(ep.ag[..., :-1:k, :], subgoal)
     return reached, distance
 
 
 def final_distance(ep: Episode) -> jax.Array:
     """How far each episode ended from its task goal, in goal units, `[...]`."""
-    return jnp.linalg.norm(ep.ag[..., -1, :] - ep.desired_goal, axis=-1)
+    return goal_distance(ep.ag[..., -1, :], ep.desired_goal)
 
 
 def subgoal_scale(env: Env) -> tuple[jax.Array, jax.Array]:

@@ -19,6 +19,7 @@ class Demo:
     actions: jax.Array  # [T, action_size]
     rewards: jax.Array  # [T], the env's reward after each step (dense if the env is)
     success: jax.Array  # bool: the episode ended within eps of the goal
+    start_key: jax.Array | None = None  # the reset key it started from (`record_demo` sets it)
 
 
 def rollout_demo(env: Env, state: State) -> tuple[State, Demo]:
@@ -51,4 +52,5 @@ def record_demo(env: Env, key: jax.Array, num_candidates: int = 8) -> Demo:
     states = jax.vmap(env.reset)(keys)
     _, demos = jax.vmap(lambda s: rollout_demo(env, s))(states)
     pick = jnp.argmax(demos.success)  # first True, or 0 when none succeeded
-    return jax.tree.map(lambda x: x[pick], demos)
+    # The start key lets a trained agent be put back where the demo began (`env.reset`).
+    return jax.tree.map(lambda x: x[pick], demos.replace(start_key=keys))

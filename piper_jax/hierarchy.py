@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from envs_mjx import Env, goal_distance
+from envs_mjx import Env, State, goal_distance
 from envs_mjx.primitives import Primitives
 from piper_jax import sac
 
@@ -86,6 +86,38 @@ def subgoal_progress(ep: Episode, k: int, reward_fn) -> tuple[jax.Array, jax.Arr
 def final_distance(ep: Episode) -> jax.Array:
     """How far each episode ended from its task goal, in goal units, `[...]`."""
     return goal_distance(ep.ag[..., -1, :], ep.desired_goal)
+
+
+def follow_subgoals(
+    env: Env,
+    low_spec: sac.SACSpec,
+    low: sac.SACState,
+    start: State,
+    subgoals: jax.Array,
+) -> tuple[jax.Array, jax.Array]:
+    """The deterministic low level from `start`, given `subgoals [n, goal]` one per k-step
+    window: (reached `[n]`, whether each window ended at its subgoal; task success at the end).
+    Given the waypoints of a demonstration from the demo's own start, it tells whether the low
+    level can do the task when the subgoals are known to be feasible."""
+    k = env.subgoal_period
+    unused = jax.random.PRNGKey(0)  # deterministic actions draw no noise
+
+    def window(s: State, subgoal: jax.Array):
+        def step(s: State, _):
+            action = sac.act(low_spec, low, s.obs["observation"], subgoal, unused, True)
+            return env.step(s, action), None
+
+        s, _ = jax.lax.scan(step, s, None, length=k)
+        return s, env.compute_reward(s.obs["achieved_goal"], subgoal) == 0
+
+    final, reached = jax.lax.scan(window, start, subgoals)
+    return reached, final.success
+
+
+def demo_waypoints(demo_ag: jax.Array, k: int, n: int) -> jax.Array:
+    """The achieved goals `[n, goal]` a demonstration `[T + 1, goal]` reached at the end of each
+    of its n k-step windows: subgoals it showed to be reachable in k steps, in order."""
+    return demo_ag[k : n * k + 1 : k]
 
 
 def subgoal_scale(env: Env) -> tuple[jax.Array, jax.Array]:

@@ -42,6 +42,7 @@ class TrainState:
     low_buffer: BufferState
     high_buffer: BufferState | None
     demo_buffer: BufferState | None  # one scripted demonstration, in the low-level format
+    demo_start_key: jax.Array | None  # the reset key the demonstration started from
     reward: RewardState | None  # the learned reward model (PIPER variants and RFLAT)
     disc: discriminator.DiscState | None  # DAC's discriminator
     pebble: pebble_lib.PebbleState | None  # PEBBLE's ensemble and labelled pairs
@@ -84,6 +85,9 @@ class Trainer:
     train: Callable[[jax.Array, HParams], tuple[TrainState, dict]]
     evaluate: Callable[[TrainState, jax.Array], jax.Array]
     episode: Callable[..., hierarchy.Episode]  # (state, key, deterministic, record_physics)
+    # The low level pursuing the demo's waypoints from the demo's start: (reached [n], success);
+    # None without a demonstration or a learned low level under a high one.
+    follow_demo: Callable[[TrainState], tuple[jax.Array, jax.Array]] | None
     parts: TrainerParts
     num_chunks: int
     env_steps_per_chunk: int
@@ -215,7 +219,9 @@ def make_train(config: TrainConfig) -> Trainer:
 
     def _empty_episode() -> hierarchy.Episode:
         low, high = init_levels(jax.random.PRNGKey(0), None)
-        none = dict.fromkeys(("low_buffer", "high_buffer", "demo_buffer", "reward", "disc"))
+        none = dict.fromkeys(
+            ("low_buffer", "high_buffer", "demo_buffer", "demo_start_key", "reward", "disc")
+        )
         dummy = TrainState(
             low=low, high=high, **none, pebble=None, key=None, step=0, env_steps=0, hparams=None
         )
@@ -239,9 +245,10 @@ def make_train(config: TrainConfig) -> Trainer:
         high_buffer = (
             buffers.init(hierarchy.high_record(example, k), capacity) if high_spec else None
         )
-        demo_buffer = None
+        demo_buffer = demo_start_key = None
         if need_demo:
             demo = envs_mjx.record_demo(env, k_demo, num_candidates=config.demo_candidates)
+            demo_start_key = demo.start_key
             actions = demo.actions
             if config.demo_action_clip < 1.0:  # no op in the program unless asked for
                 actions = jnp.clip(actions, -config.demo_action_clip, config.demo_action_clip)
@@ -264,6 +271,7 @@ def make_train(config: TrainConfig) -> Trainer:
             low_buffer=low_buffer,
             high_buffer=high_buffer,
             demo_buffer=demo_buffer,
+            demo_start_key=demo_start_key,
             reward=learner.init(k_reward) if learner else None,
             disc=discriminator.init(disc_spec, k_reward) if config.discriminator else None,
             pebble=_pebble_init(k_reward) if config.pebble else None,
@@ -548,6 +556,17 @@ def make_train(config: TrainConfig) -> Trainer:
         """Success of the deterministic policies on `eval_episodes` fresh episodes, `[episodes]`."""
         return _eval_episodes(state, key).success
 
+    # With a demonstration, each evaluation also puts the low level back at the demo's start and
+    # gives it the demo's own waypoints as subgoals (one deterministic episode): whether the low
+    # level can do the task when its subgoals are feasible, apart from what the high level asks.
+    follows_demo = use_demo and high_spec is not None and learns_low
+
+    def follow_demo(state: TrainState) -> tuple[jax.Array, jax.Array]:
+        """(reached `[n]`, success) of the low level pursuing the demo's waypoints."""
+        waypoints = hierarchy.demo_waypoints(state.demo_buffer.data.ag[0], k, env.num_subgoals)
+        start = env.reset(state.demo_start_key)
+        return hierarchy.follow_subgoals(env, low_spec, state.low, start, waypoints)
+
     def run_chunk(state: TrainState) -> tuple[TrainState, dict]:
         state, metrics = jax.lax.scan(train_step, state, None, length=config.steps_per_chunk)
         key, k_eval = jax.random.split(state.key)
@@ -557,6 +576,10 @@ def make_train(config: TrainConfig) -> Trainer:
         # Where the deterministic policy ends, in goal units: a plateau above the success
         # threshold is a local optimum of the goal distance (the kitchen's first goal space).
         metrics["eval/final_distance"] = hierarchy.final_distance(ep).mean()
+        if follows_demo:
+            reached, success = follow_demo(state)
+            metrics["eval/demo_waypoints_reached"] = reached.mean()
+            metrics["eval/demo_follow_success"] = success.astype(jnp.float32)
         return state, metrics
 
     def train(key: jax.Array, hparams: HParams) -> tuple[TrainState, dict]:
@@ -574,6 +597,7 @@ def make_train(config: TrainConfig) -> Trainer:
         train=p(train),
         evaluate=p(evaluate),
         episode=p(episode),
+        follow_demo=p(follow_demo) if follows_demo else None,
         parts=TrainerParts(
             insert=p(insert),
             reward_step=p(reward_step) if learner is not None else None,

@@ -65,6 +65,10 @@ def test_record_demo_maze(key):
     assert demo.actions.shape == (env.horizon, env.action_size)
     assert bool(env.is_success(demo.achieved_goals[-1], demo.desired_goal))
     assert float(jnp.abs(demo.actions).max()) <= 1.0
+    # its start key puts an env back where the demo began (the trainer's demo-waypoint check)
+    start = jax.jit(env.reset)(demo.start_key)
+    np.testing.assert_array_equal(start.obs["observation"], demo.observations[0])
+    np.testing.assert_array_equal(start.obs["desired_goal"], demo.desired_goal)
 
 
 @pytest.mark.slow

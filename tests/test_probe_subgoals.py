@@ -1,6 +1,10 @@
 """The subgoal-feasibility probe on a toy hierarchical pick-and-place run (fixed positions)."""
 
+import json
+import pathlib
+
 import numpy as np
+import pytest
 
 from experiments import probe_subgoals
 from experiments.cli import main
@@ -26,8 +30,17 @@ def _toy_run(out: str, seeds: list[str], steps: int, fixed: bool) -> None:
 
 def test_probe_reports_each_member(tmp_path):
     out = str(tmp_path / "run")
-    _toy_run(out, ["0", "1"], 2 * 2 * HORIZON, fixed=True)
+    _toy_run(out, ["0", "1"], 2 * 2 * HORIZON, fixed=False)  # the demo's own start is used
     rows = probe_subgoals.probe(out, episodes=2)
+    # every evaluation of training reports the same demo check
+    text = pathlib.Path(out, "metrics.jsonl").read_text()
+    logged = [json.loads(line) for line in text.splitlines()]
+    assert [r["seed"] for r in logged] == [0, 1]
+    for r, row in zip(logged, rows, strict=True):
+        assert 0.0 <= r["eval_demo_waypoints_reached"] <= 1.0
+        assert r["eval_demo_follow_success"] in (0.0, 1.0)
+        # the probe reads the checkpoint written at that evaluation: the same numbers
+        assert r["eval_demo_waypoints_reached"] == pytest.approx(row["demo_waypoints_reached"])
     assert [(r["variant"], r["seed"]) for r in rows] == [("hier", 0), ("hier", 1)]
     for r in rows:
         assert len(r["demo_waypoints_reached_per_window"]) == HORIZON // K

@@ -58,6 +58,30 @@ def test_final_distance_reads_the_last_achieved_goal():
     np.testing.assert_allclose(np.asarray(hierarchy.final_distance(ep)), [0.0, 5.0])
 
 
+def test_demo_waypoints_are_the_window_ends():
+    ag = jnp.arange(10.0)[:, None]  # T = 9 steps, k = 3: windows end at steps 3, 6 and 9
+    np.testing.assert_array_equal(np.asarray(hierarchy.demo_waypoints(ag, 3, 3))[:, 0], [3, 6, 9])
+
+
+def test_follow_subgoals_reports_each_window(hier_maze):
+    """A low level that never moves (zero actor: tanh(0) = 0) reaches the subgoals set where it
+    stands and misses the one a metre away, window by window."""
+    trainer, hp = hier_maze
+    env = trainer.env
+    state = jax.jit(trainer.init)(jax.random.PRNGKey(0), hp)
+    still = state.low.replace(actor=jax.tree.map(jnp.zeros_like, state.low.actor))
+    start = env.reset(jax.random.PRNGKey(3))
+    here = start.obs["achieved_goal"]
+    subgoals = jnp.stack([here, here + 1.0, here])
+    follow = jax.jit(
+        lambda low, s, g: hierarchy.follow_subgoals(env, trainer.parts.low_spec, low, s, g)
+    )
+    reached, success = follow(still, start, subgoals)
+    np.testing.assert_array_equal(np.asarray(reached), [True, False, True])
+    assert not bool(success)  # the task goal is elsewhere
+    assert trainer.follow_demo is None  # no demonstration on the maze
+
+
 def test_seeds_differ_and_vmap_runs(hier_maze):
     trainer, hp = hier_maze
     keys = jax.random.split(jax.random.PRNGKey(1), 2)

@@ -124,6 +124,9 @@ class TrainConfig:
     matmul_precision: str = "default"  # "default" (TF32 on Hopper), "high" or "highest"
     # evaluation
     eval_episodes: int = 10  # per seed, deterministic policies, fresh episodes
+    # With a demo, each evaluation also runs the low level on the demo's waypoints from the demo's
+    # start (one episode per seed; metrics eval_demo_*); off saves its share of the compile.
+    eval_demo_follow: bool = True
 
     @property
     def hierarchical(self) -> bool:

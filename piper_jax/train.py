@@ -559,7 +559,7 @@ def make_train(config: TrainConfig) -> Trainer:
     # With a demonstration, each evaluation also puts the low level back at the demo's start and
     # gives it the demo's own waypoints as subgoals (one deterministic episode): whether the low
     # level can do the task when its subgoals are feasible, apart from what the high level asks.
-    follows_demo = use_demo and high_spec is not None and learns_low
+    follows_demo = config.eval_demo_follow and use_demo and high_spec is not None and learns_low
 
     def follow_demo(state: TrainState) -> tuple[jax.Array, jax.Array]:
         """(reached `[n]`, success) of the low level pursuing the demo's waypoints."""

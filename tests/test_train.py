@@ -82,6 +82,13 @@ def test_follow_subgoals_reports_each_window(hier_maze):
     assert trainer.follow_demo is None  # no demonstration on the maze
 
 
+def test_demo_follow_exists_where_a_low_level_imitates_a_demo():
+    assert pj.make_train(tiny("pick_place", "hier", eval_demo_follow=True)).follow_demo is not None
+    assert pj.make_train(tiny("pick_place", "hier")).follow_demo is None  # off in toy configs
+    assert pj.make_train(tiny("pick_place", "flat", eval_demo_follow=True)).follow_demo is None
+    assert pj.make_train(tiny("pick_place", "raps", eval_demo_follow=True)).follow_demo is None
+
+
 def test_seeds_differ_and_vmap_runs(hier_maze):
     trainer, hp = hier_maze
     keys = jax.random.split(jax.random.PRNGKey(1), 2)

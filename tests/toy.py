@@ -15,6 +15,7 @@ TINY = dict(
     steps_per_chunk=2,
     eval_episodes=2,
     demo_candidates=2,
+    eval_demo_follow=False,  # one more rollout to compile; tests/test_probe_subgoals.py checks it
 )
 # An open maze with goals within 3 cells and 60-step episodes: cheap, and learnable.
 MAZE_EASY = (("layout", "open"), ("goal_radius_cells", 3), ("horizon", 60))

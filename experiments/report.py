@@ -100,7 +100,9 @@ def run(roots: list[str], out: str) -> int:
         dest = os.path.join(out, task, name)
         os.makedirs(dest, exist_ok=True)
         for f in ("metrics.jsonl", "config.json"):
-            shutil.copy(os.path.join(run_dir, f), os.path.join(dest, f))
+            src, dst = os.path.join(run_dir, f), os.path.join(dest, f)
+            if not (os.path.exists(dst) and os.path.samefile(src, dst)):  # report in place
+                shutil.copy(src, dst)
         by_task[task].append(dest)
     for task, dirs in sorted(by_task.items()):
         plots.success_plot(dirs, os.path.join(out, task, "success.png"), title=task)

@@ -41,6 +41,16 @@ def test_report_tables_final_success_per_task_and_method(tmp_path):
     assert (out / "maze" / "success.png").exists()  # matplotlib is in the test extra
 
 
+def test_report_in_place_over_its_own_output(tmp_path):
+    """A results folder laid out as report writes it can be reported again where it is."""
+    out = tmp_path / "results"
+    _fake_run(str(out / "maze" / "piper"), "maze", "piper", [1.0, 0.5])
+    before = (out / "maze" / "piper" / "metrics.jsonl").read_text()
+    assert report.run([str(out)], str(out)) == 0
+    assert (out / "maze" / "piper" / "metrics.jsonl").read_text() == before
+    assert "| maze | piper | 2 | 0.75 +/- 0.25 |" in (out / "summary.md").read_text()
+
+
 def test_report_refuses_a_folder_without_runs(tmp_path):
     with pytest.raises(report.UsageError, match="no run directory"):
         report.run([str(tmp_path)], str(tmp_path / "out"))

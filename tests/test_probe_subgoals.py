@@ -1,4 +1,5 @@
-"""The subgoal-feasibility probe on a toy hierarchical pick-and-place run (fixed positions)."""
+"""The subgoal-feasibility probe on a toy hierarchical pick-and-place run (random positions:
+the demo's waypoints are followed from the demo's own start)."""
 
 import json
 import pathlib
@@ -12,11 +13,9 @@ from experiments.cli import main
 HORIZON, K = 21, 7  # three windows: the demo grasps, carries, then holds the cube at the goal
 
 
-def _toy_run(out: str, seeds: list[str], steps: int, fixed: bool) -> None:
+def _toy_run(out: str, seeds: list[str], steps: int) -> None:
     """A toy hierarchical pick-and-place run with one checkpoint at its end."""
-    env = f"[['horizon',{HORIZON}],['subgoal_period',{K}]" + (
-        ",['fixed_positions',True]]" if fixed else "]"
-    )
+    env = f"[['horizon',{HORIZON}],['subgoal_period',{K}]]"
     toy = [
         "train", "--task", "pick_place", "--variant", "hier", "--seeds", *seeds,
         "--total-steps", str(steps), "--eval-every", str(steps),
@@ -30,7 +29,7 @@ def _toy_run(out: str, seeds: list[str], steps: int, fixed: bool) -> None:
 
 def test_probe_reports_each_member(tmp_path):
     out = str(tmp_path / "run")
-    _toy_run(out, ["0", "1"], 2 * 2 * HORIZON, fixed=False)  # the demo's own start is used
+    _toy_run(out, ["0", "1"], 2 * 2 * HORIZON)
     rows = probe_subgoals.probe(out, episodes=2)
     # every evaluation of training reports the same demo check
     text = pathlib.Path(out, "metrics.jsonl").read_text()
@@ -58,7 +57,7 @@ def test_actor_probe_reads_agent_and_demo_states(tmp_path):
     from experiments import probe_actor
 
     out = str(tmp_path / "run")
-    _toy_run(out, ["3"], 2 * HORIZON, fixed=False)
+    _toy_run(out, ["3"], 2 * HORIZON)
     (row,) = probe_actor.probe(out, states=16)
     assert (row["variant"], row["seed"]) == ("hier", 3)
     assert row["agent"]["states"] == 16 and row["demo"]["states"] == HORIZON

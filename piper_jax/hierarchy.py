@@ -88,6 +88,13 @@ def final_distance(ep: Episode) -> jax.Array:
     return goal_distance(ep.ag[..., -1, :], ep.desired_goal)
 
 
+def goal_moved(ep: Episode, reward_fn) -> jax.Array:
+    """Whether each episode's achieved goal ended farther than the success threshold from where
+    it started, `[...]`. Where it never moves (an object left in place), hindsight goals are the
+    start itself and sparse comparisons carry nothing about the task."""
+    return reward_fn(ep.ag[..., -1, :], ep.ag[..., 0, :]) < 0
+
+
 def follow_subgoals(
     env: Env,
     low_spec: sac.SACSpec,

@@ -541,6 +541,9 @@ def make_train(config: TrainConfig) -> Trainer:
             train_return=ep.env_reward.sum(-1).mean(),
             env_steps=state.env_steps,
         )
+        # Share of the collected episodes whose achieved goal moved at all (the object, on the
+        # manipulation tasks): what hindsight relabelling and PIPER's preferences can learn from.
+        metrics["train/goal_moved"] = hierarchy.goal_moved(ep, reward_fn).mean()
         if high_spec is not None and learns_low:
             # how often the low level reaches the subgoal it was given within its k steps: the
             # first thing to look at when a hierarchical agent does not learn

@@ -39,6 +39,9 @@ def test_run_chunk_matches_python_loop(hier_maze):
     assert 0.0 <= float(metrics["eval_success"]) <= 1.0
     assert metrics["eval/final_distance"].shape == ()
     assert float(metrics["eval/final_distance"]) >= 0.0
+    moved = np.asarray(metrics["train/goal_moved"])
+    assert moved.shape == (trainer.config.steps_per_chunk,)
+    assert ((moved >= 0.0) & (moved <= 1.0)).all()
 
 
 def test_final_distance_reads_the_last_achieved_goal():
@@ -56,6 +59,27 @@ def test_final_distance_reads_the_last_achieved_goal():
         success=jnp.asarray([True, False]),
     )
     np.testing.assert_allclose(np.asarray(hierarchy.final_distance(ep)), [0.0, 5.0])
+
+
+def test_goal_moved_compares_the_end_with_the_start():
+    """Episodes whose achieved goal ends 0.5 and 0.01 from where it began, threshold 0.05."""
+    ag = jnp.asarray([[[0.0, 0.0], [9.0, 9.0], [0.3, 0.4]], [[1.0, 1.0], [5.0, 5.0], [1.0, 1.01]]])
+    ep = hierarchy.Episode(
+        obs=jnp.zeros((2, 3, 1)),
+        ag=ag,
+        low_goal=jnp.zeros((2, 2, 2)),
+        action=jnp.zeros((2, 2, 1)),
+        desired_goal=jnp.zeros((2, 2)),
+        subgoal_action=jnp.zeros((2, 1, 2)),
+        env_reward=jnp.zeros((2, 2)),
+        tested=jnp.zeros((2, 1), bool),
+        success=jnp.asarray([False, False]),
+    )
+
+    def sparse(achieved, goal):  # the envs' reward: -1 beyond the threshold, else 0
+        return -(jnp.linalg.norm(achieved - goal, axis=-1) > 0.05).astype(jnp.float32)
+
+    np.testing.assert_array_equal(np.asarray(hierarchy.goal_moved(ep, sparse)), [True, False])
 
 
 def test_demo_waypoints_are_the_window_ends():

@@ -301,7 +301,11 @@ def default_hparams(
         "polyak": 0.8,
         "reward_polyak": 0.8,
         "relabel_prob": 0.8,
-        "pref_relabel_prob": 0.8,
+        # The paper (Sec. 4.2) scores every preference pair with a hindsight goal from the two
+        # trajectories; the release does so with probability 0.8 (`--set pref_relabel_prob=0.8`).
+        # With 0.8 a fifth of the pairs are scored on a desired goal neither reaches, tie, and
+        # are decided by the value term alone (RESULTS.md, kitchen at the middle size).
+        "pref_relabel_prob": 1.0,
         "value_reg_weight": preset.get("value_reg_weight", 1e-5),
         "high_action_l2": 0.0,
         "bc_weight": preset.get("bc_weight", 0.0),

@@ -141,6 +141,25 @@ def test_reward_lr_follows_the_reward_model_width():
     assert float(hp.reward_lr) == pytest.approx(5e-4)
 
 
+def test_every_pair_gets_a_hindsight_goal_by_default():
+    """The paper scores every pair on a hindsight goal (the release: 0.8); No-HR never does."""
+    assert float(pj.default_hparams("kitchen", "piper").pref_relabel_prob) == 1.0
+    assert float(pj.default_hparams("kitchen", "piper_no_hr").pref_relabel_prob) == 0.0
+    hp = pj.default_hparams("kitchen", "piper", pref_relabel_prob=0.8)
+    assert float(hp.pref_relabel_prob) == pytest.approx(0.8)
+
+
+def test_hindsight_goal_at_probability_one_is_always_achieved():
+    """With probability 1 every pair's goal is one of its two trajectories' achieved goals."""
+    pairs, length = 64, 5
+    first = _traj(jnp.zeros((pairs, length, 2)))
+    second = _traj(jnp.ones((pairs, length, 2)))
+    desired = jnp.full((pairs, 2), 7.0)
+    goal = preferences.hindsight_goal(jax.random.PRNGKey(0), first, second, desired, 1.0)
+    assert not bool(jnp.any(goal == 7.0))
+    assert bool(jnp.all((goal == 0.0) | (goal == 1.0)))
+
+
 @pytest.fixture(scope="module")
 def piper_maze():
     return pj.make_train(tiny("maze", "piper", env_overrides=MAZE_EASY))

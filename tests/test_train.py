@@ -44,37 +44,32 @@ def test_run_chunk_matches_python_loop(hier_maze):
     assert ((moved >= 0.0) & (moved <= 1.0)).all()
 
 
-def test_final_distance_reads_the_last_achieved_goal():
-    """Two episodes of 3 steps: one ends on its goal, one 5 units off (a 3-4-5 triangle)."""
-    ag = jnp.asarray([[[9.0, 9.0], [7.0, 7.0], [1.0, 2.0]], [[0.0, 0.0], [1.0, 1.0], [3.0, 4.0]]])
-    ep = hierarchy.Episode(
+def _two_episodes(ag, desired_goal) -> hierarchy.Episode:
+    """Two 2-step episodes of a 2-d goal with the given achieved goals `[2, 3, 2]`."""
+    return hierarchy.Episode(
         obs=jnp.zeros((2, 3, 1)),
-        ag=ag,
+        ag=jnp.asarray(ag),
         low_goal=jnp.zeros((2, 2, 2)),
         action=jnp.zeros((2, 2, 1)),
-        desired_goal=jnp.asarray([[1.0, 2.0], [0.0, 0.0]]),
+        desired_goal=jnp.asarray(desired_goal),
         subgoal_action=jnp.zeros((2, 1, 2)),
         env_reward=jnp.zeros((2, 2)),
         tested=jnp.zeros((2, 1), bool),
-        success=jnp.asarray([True, False]),
+        success=jnp.zeros((2,), bool),
     )
+
+
+def test_final_distance_reads_the_last_achieved_goal():
+    """Two episodes of 3 steps: one ends on its goal, one 5 units off (a 3-4-5 triangle)."""
+    ag = [[[9.0, 9.0], [7.0, 7.0], [1.0, 2.0]], [[0.0, 0.0], [1.0, 1.0], [3.0, 4.0]]]
+    ep = _two_episodes(ag, [[1.0, 2.0], [0.0, 0.0]])
     np.testing.assert_allclose(np.asarray(hierarchy.final_distance(ep)), [0.0, 5.0])
 
 
 def test_goal_moved_compares_the_end_with_the_start():
     """Episodes whose achieved goal ends 0.5 and 0.01 from where it began, threshold 0.05."""
-    ag = jnp.asarray([[[0.0, 0.0], [9.0, 9.0], [0.3, 0.4]], [[1.0, 1.0], [5.0, 5.0], [1.0, 1.01]]])
-    ep = hierarchy.Episode(
-        obs=jnp.zeros((2, 3, 1)),
-        ag=ag,
-        low_goal=jnp.zeros((2, 2, 2)),
-        action=jnp.zeros((2, 2, 1)),
-        desired_goal=jnp.zeros((2, 2)),
-        subgoal_action=jnp.zeros((2, 1, 2)),
-        env_reward=jnp.zeros((2, 2)),
-        tested=jnp.zeros((2, 1), bool),
-        success=jnp.asarray([False, False]),
-    )
+    ag = [[[0.0, 0.0], [9.0, 9.0], [0.3, 0.4]], [[1.0, 1.0], [5.0, 5.0], [1.0, 1.01]]]
+    ep = _two_episodes(ag, jnp.zeros((2, 2)))
 
     def sparse(achieved, goal):  # the envs' reward: -1 beyond the threshold, else 0
         return -(jnp.linalg.norm(achieved - goal, axis=-1) > 0.05).astype(jnp.float32)

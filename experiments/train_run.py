@@ -235,6 +235,22 @@ def run(args) -> int:
     return loop(r, r.placed_init_state(), start_chunk=0)
 
 
+def _refuse_changed_hparam_defaults(out: str, record: dict, hparams: pj.HParams) -> None:
+    """A run is resumed with its hparams rebuilt from today's defaults plus its recorded
+    changes; where a default has changed since it was written (the first member's values are
+    recorded), it would go on with other settings, so it is refused instead."""
+    old = record.get("hparams", {})
+    now = {k: float(v[0]) for k, v in dataclasses.asdict(hparams).items()}
+    changed = [k for k in sorted(now) if k in old and not np.isclose(old[k], now[k], rtol=1e-6)]
+    if changed:
+        what = ", ".join(f"{k} {old[k]:g} -> {now[k]:g}" for k in changed)
+        sets = " ".join(f"--set {k}={old[k]:g}" for k in changed)
+        raise UsageError(
+            f"cannot resume {out!r}: hparam defaults changed since it was written ({what}); "
+            f"a new run with {sets} repeats the old settings"
+        )
+
+
 def resume(out: str, args=None) -> int:
     """`piper-jax resume --run DIR`: continues from the last checkpoint, same config."""
     out = distributed.host().run_dir(out)
@@ -263,11 +279,13 @@ def resume(out: str, args=None) -> int:
             f"({', '.join(changed)}); name the old values with --set env_overrides=... in a new run"
         )
     members = [tuple(m) for m in record["members"]]
+    hparams = _hparams(cfg, record.get("hparam_changes", {}), members)
+    _refuse_changed_hparam_defaults(out, record, hparams)
     r = Run(
         out,
         trainer,
         members,
-        _hparams(cfg, record.get("hparam_changes", {}), members),
+        hparams,
         _checkpoint_chunks(trainer, record.get("checkpoint_every")),
         record.get("tensorboard", False),
         distributed.device_count(getattr(args, "devices", None), len(members)),

@@ -158,6 +158,26 @@ def test_resume_after_an_env_default_changed_is_refused(full_run, tmp_path, caps
     assert Path(os.path.join(out, "metrics.jsonl")).read_text() == before
 
 
+def test_resume_after_an_hparam_default_changed_is_refused(full_run, tmp_path, capsys):
+    """hparams are rebuilt from the defaults on resume; a run written under another default
+    (here: the release's pref_relabel_prob 0.8, the default before 2026-12-16) is refused."""
+    import shutil
+
+    out = str(tmp_path / "old_hparams")
+    shutil.copytree(full_run[0], out)
+    path = os.path.join(out, "config.json")
+    record = json.loads(Path(path).read_text())
+    assert record["hparams"]["pref_relabel_prob"] == 1.0
+    record["hparams"]["pref_relabel_prob"] = 0.800000011920929  # float32 0.8, as written
+    Path(path).write_text(json.dumps(record))
+    before = Path(os.path.join(out, "metrics.jsonl")).read_text()
+    assert main(["resume", "--run", out]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "pref_relabel_prob 0.8 -> 1" in err
+    assert "--set pref_relabel_prob=0.8" in err
+    assert Path(os.path.join(out, "metrics.jsonl")).read_text() == before
+
+
 def test_eval_and_plot(full_run, tmp_path):
     out = full_run[0]
     res = cli("eval", "--run", out, "--episodes", "3")

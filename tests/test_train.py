@@ -45,7 +45,7 @@ def test_run_chunk_matches_python_loop(hier_maze):
 
 
 def _two_episodes(ag, desired_goal) -> hierarchy.Episode:
-    """Two 2-step episodes of a 2-d goal with the given achieved goals `[2, 3, 2]`."""
+    """Two 2-step episodes of a 2-d goal, achieved goals `ag [2, 3, 2]` (T + 1 = 3 each)."""
     return hierarchy.Episode(
         obs=jnp.zeros((2, 3, 1)),
         ag=jnp.asarray(ag),
@@ -60,7 +60,7 @@ def _two_episodes(ag, desired_goal) -> hierarchy.Episode:
 
 
 def test_final_distance_reads_the_last_achieved_goal():
-    """Two episodes of 3 steps: one ends on its goal, one 5 units off (a 3-4-5 triangle)."""
+    """Two episodes of 2 steps: one ends on its goal, one 5 units off (a 3-4-5 triangle)."""
     ag = [[[9.0, 9.0], [7.0, 7.0], [1.0, 2.0]], [[0.0, 0.0], [1.0, 1.0], [3.0, 4.0]]]
     ep = _two_episodes(ag, [[1.0, 2.0], [0.0, 0.0]])
     np.testing.assert_allclose(np.asarray(hierarchy.final_distance(ep)), [0.0, 5.0])

@@ -53,17 +53,21 @@ case "$what" in
     # grows with the batch on a GPU (BENCHMARKS.md, stages), so a budget takes fewer calls.
     # Metrics are written after every evaluation, so a cut run keeps what it measured.
     # EVAL_EVERY_<TASK> (e.g. EVAL_EVERY_HOLLOW=32000) sets a task's --eval-every when several
-    # tasks share a call.
+    # tasks share a call, and GROUPS_<TASK> (e.g. GROUPS_MAZE=piper) its groups instead of GROUP.
     tasks=$1; groups=$2; shift 2
+    task_groups() { local v=GROUPS_${1^^}; echo "${!v:-$groups}"; }
     # Memory: 0.9 of the card split by variants over every task, so a group of four vmapped
     # variants gets four shares (its buffers are four times one variant's).
-    nvar=$(echo "$groups" | tr ' ,' '\n\n' | grep -c .)
+    nvar=0
+    for task in $tasks; do
+      nvar=$((nvar + $(task_groups "$task" | tr ' ,' '\n\n' | grep -c .)))
+    done
     ntask=$(echo "$tasks" | wc -w)
     for task in $tasks; do
       every_var=EVAL_EVERY_${task^^}
       every=${!every_var:+--eval-every ${!every_var}}
-      for g in $groups; do
-        share=$(python3 -c "print(round(0.9 * len('$g'.split(',')) / ($nvar * $ntask), 3))")
+      for g in $(task_groups "$task"); do
+        share=$(python3 -c "print(round(0.9 * len('$g'.split(',')) / $nvar, 3))")
         paper_sweep "/tmp/reproduce_${task}_${g//,/_}" "$out/reproduce_${task}_${g//,/_}.log" \
           "$share" --tasks "$task" --variants ${g//,/ } --num-envs 32 $every "$@" &
       done

@@ -63,6 +63,8 @@ def measure_peak(task: str, variant: str, seeds: int, **changes) -> dict:
         "task": task,
         "variant": variant,
         "seeds": seeds,
+        "num_envs": cfg.num_envs,
+        "donated": True,
         "peak_gb": stats.get("peak_bytes_in_use", 0) / 1e9,
         "state_gb": _nbytes(state) / 1e9,
     }
@@ -105,7 +107,9 @@ def main(argv: list[str] | None = None) -> int:
         "--program", action="store_true", help="XLA's memory plan of the chunk, donated or not"
     )
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 16, 64])
-    parser.add_argument("--num-envs", type=int, default=None, help="envs per seed (--program)")
+    parser.add_argument(
+        "--num-envs", type=int, default=None, help="envs per seed (--measure, --program)"
+    )
     parser.add_argument("--out", default=None)
     args = parser.parse_args(argv)
     results = bench_io.Results(args.out)
@@ -113,11 +117,11 @@ def main(argv: list[str] | None = None) -> int:
         for episodes in args.buffer_episodes:
             changes = {"buffer_episodes": episodes} if episodes else {}
             results.add(state_bytes(task, args.variant, **changes))
+        envs = {"num_envs": args.num_envs} if args.num_envs else {}
         if args.measure:
             for seeds in args.seeds:
-                results.add(measure_peak(task, args.variant, seeds))
+                results.add(measure_peak(task, args.variant, seeds, **envs))
         if args.program:
-            envs = {"num_envs": args.num_envs} if args.num_envs else {}
             for seeds in args.seeds:
                 for donate in (False, True):
                     results.add(program_memory(task, args.variant, seeds, donate, **envs))

@@ -53,7 +53,7 @@ def state_bytes(task: str, variant: str, **changes) -> dict:
 
 def measure_peak(task: str, variant: str, seeds: int, **changes) -> dict:
     """Peak device bytes after init and one chunk of `seeds` vmapped seeds (GPU only)."""
-    cfg = pj.task_config(task, variant, steps_per_chunk=1, **changes)
+    cfg = pj.task_config(task, variant, **{"steps_per_chunk": 1, **changes})
     trainer = pj.make_train(cfg)
     keys, hp = bench_io.seed_batch(cfg, seeds)
     state = jax.jit(jax.vmap(trainer.init))(keys, hp)

@@ -57,14 +57,16 @@ def measure_peak(task: str, variant: str, seeds: int, **changes) -> dict:
     trainer = pj.make_train(cfg)
     keys, hp = bench_io.seed_batch(cfg, seeds)
     state = jax.jit(jax.vmap(trainer.init))(keys, hp)
-    state, _ = jax.block_until_ready(sharding.member_chunk(trainer.run_chunk)(state))
+    donate = True  # as the command line runs the chunk
+    chunk = sharding.member_chunk(trainer.run_chunk, donate=donate)
+    state, _ = jax.block_until_ready(chunk(state))
     stats = jax.devices()[0].memory_stats() or {}
     return {
         "task": task,
         "variant": variant,
         "seeds": seeds,
         "num_envs": cfg.num_envs,
-        "donated": True,
+        "donated": donate,
         "peak_gb": stats.get("peak_bytes_in_use", 0) / 1e9,
         "state_gb": _nbytes(state) / 1e9,
     }

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 from collections import defaultdict
 
 import numpy as np
@@ -32,6 +33,41 @@ def curves(rows: list[dict]) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarr
     return out
 
 
+def settings(run_dir: str) -> dict:
+    """What a run was asked to do, less its variant and seeds: the config, the changed
+    hyper-parameters (`--set`), the preset and the env's settings; {} without config.json."""
+    path = os.path.join(run_dir, "config.json")
+    if not os.path.isfile(path):
+        return {}
+    with open(path) as f:
+        record = json.load(f)
+    out = {f"config.{k}": v for k, v in record.get("config", {}).items() if k != "variant"}
+    out.update({f"hparams.{k}": v for k, v in record.get("hparam_changes", {}).items()})
+    out.update({f"env.{k}": v for k, v in record.get("env", {}).items()})
+    out["preset"] = record.get("preset")
+    return out
+
+
+def pooling_conflicts(run_dirs: list[str]) -> list[str]:
+    """One line per variant whose seeds come from run directories with different settings:
+    a plot pools a variant's runs into one curve, which hides such a difference."""
+    by_variant: dict[str, list[str]] = defaultdict(list)
+    for d in run_dirs:
+        for variant in sorted({r["variant"] for r in read_metrics(d)}):
+            by_variant[variant].append(d)
+    lines = []
+    for variant, dirs in sorted(by_variant.items()):
+        found = [settings(d) for d in dirs]
+        keys = sorted({k for s in found for k in s})
+        differ = [k for k in keys if len({json.dumps(s.get(k), sort_keys=True) for s in found}) > 1]
+        if differ:
+            lines.append(
+                f"variant {variant!r} pools {len(dirs)} run directories whose settings differ "
+                f"({', '.join(differ)}): {', '.join(dirs)}"
+            )
+    return lines
+
+
 def _steps_label(x: float, _pos: int) -> str:
     """Tick text for an env-step count: 0, 500, 50k, 1.5M (full numbers overlap)."""
     for scale, suffix in ((1e6, "M"), (1e3, "k")):
@@ -51,6 +87,8 @@ def success_plot(run_dirs: list[str], path: str, title: str | None = None) -> bo
     except ImportError:
         print("matplotlib is not installed (pip install 'piper-jax[plot]'): no plot written")
         return False
+    for line in pooling_conflicts(run_dirs):
+        print(f"piper-jax: warning: {line}; plot them apart to compare them", file=sys.stderr)
     rows = [r for d in run_dirs for r in read_metrics(d)]
     fig, ax = plt.subplots(figsize=(5.5, 3.5))
     for variant, (steps, mean, std) in sorted(curves(rows).items()):

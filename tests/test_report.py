@@ -61,3 +61,22 @@ def test_plot_step_ticks_are_short():
 
     labels = [_steps_label(x, 0) for x in (0, 500, 50_000, 150_000, 1_500_000)]
     assert labels == ["0", "500", "50k", "150k", "1.5M"]
+
+
+def test_plot_warns_when_it_pools_runs_of_different_settings(tmp_path, capsys):
+    from experiments import plots
+
+    a, b, c = (str(tmp_path / n) for n in "abc")
+    _fake_run(a, "push", "piper", [0.5, 0.25])
+    _fake_run(b, "push", "piper", [0.75])
+    _fake_run(c, "push", "hier", [0.0])
+    assert plots.pooling_conflicts([a, b, c]) == []  # same settings: seeds of one experiment
+    with open(os.path.join(b, "config.json")) as f:
+        record = json.load(f)
+    record["hparam_changes"] = {"pref_relabel_prob": 0.8}
+    with open(os.path.join(b, "config.json"), "w") as f:
+        json.dump(record, f)
+    lines = plots.pooling_conflicts([a, b, c])
+    assert len(lines) == 1 and "'piper'" in lines[0] and "hparams.pref_relabel_prob" in lines[0]
+    plots.success_plot([a, b, c], str(tmp_path / "s.png"))
+    assert "warning" in capsys.readouterr().err

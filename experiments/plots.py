@@ -33,36 +33,52 @@ def curves(rows: list[dict]) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarr
     return out
 
 
-def settings(run_dir: str) -> dict:
-    """What a run was asked to do, less its variant and seeds: the config, the changed
-    hyper-parameters (`--set`), the preset and the env's settings; {} without config.json."""
+def settings(run_dir: str, variant: str) -> dict:
+    """What a run folder asked of `variant`, less its seeds: the config, the preset, the env's
+    settings and the variant's hyper-parameters; {} without config.json."""
     path = os.path.join(run_dir, "config.json")
     if not os.path.isfile(path):
         return {}
     with open(path) as f:
         record = json.load(f)
     out = {f"config.{k}": v for k, v in record.get("config", {}).items() if k != "variant"}
-    out.update({f"hparams.{k}": v for k, v in record.get("hparam_changes", {}).items()})
     out.update({f"env.{k}": v for k, v in record.get("env", {}).items()})
     out["preset"] = record.get("preset")
+    # The values in force where the folder recorded them for this variant (`hparams` is the
+    # first member's); else only what `--set` changed, absent keys at the variant's defaults.
+    hparams = record.get("variant_hparams", {}).get(variant)
+    if hparams is None and [m[0] for m in record.get("members", [])[:1]] == [variant]:
+        hparams = record.get("hparams")
+    out["resolved"] = hparams is not None
+    for k, v in (hparams if hparams is not None else record.get("hparam_changes", {})).items():
+        out[f"hparams.{k}"] = v
     return out
 
 
 def pooling_conflicts(run_dirs: list[str]) -> list[str]:
-    """One line per variant whose seeds come from run directories with different settings:
-    a plot pools a variant's runs into one curve, which hides such a difference."""
+    """One line per variant whose seeds come from run folders with different settings: a plot
+    pools a variant's runs into one curve, which would hide such a difference."""
     by_variant: dict[str, list[str]] = defaultdict(list)
     for d in run_dirs:
         for variant in sorted({r["variant"] for r in read_metrics(d)}):
             by_variant[variant].append(d)
     lines = []
     for variant, dirs in sorted(by_variant.items()):
-        found = [settings(d) for d in dirs]
-        keys = sorted({k for s in found for k in s})
-        differ = [k for k in keys if len({json.dumps(s.get(k), sort_keys=True) for s in found}) > 1]
+        found = [settings(d, variant) for d in dirs]
+        hp = [{k for k in s if k.startswith("hparams.")} for s in found]
+        keys = {k for s in found for k in s if k != "resolved" and not k.startswith("hparams.")}
+        if len({s.get("resolved") for s in found}) == 1:
+            keys |= set.union(*hp)  # all in force, or all changes from the same defaults
+        else:  # an old folder of several variants holds only the changes for all but its first
+            keys |= set.intersection(*hp)
+        differ = [
+            k
+            for k in sorted(keys)
+            if len({json.dumps(s.get(k), sort_keys=True) for s in found}) > 1
+        ]
         if differ:
             lines.append(
-                f"variant {variant!r} pools {len(dirs)} run directories whose settings differ "
+                f"variant {variant!r} pools {len(dirs)} run folders whose settings differ "
                 f"({', '.join(differ)}): {', '.join(dirs)}"
             )
     return lines

@@ -199,6 +199,12 @@ def run(args) -> int:
         "config": run_dir.config_to_json(cfg),
         "hparam_changes": hp_changes,
         "hparams": {k: float(v[0]) for k, v in dataclasses.asdict(hp).items()},
+        # each variant's own values: `hparams` is the first member's, and plots compare the
+        # settings of every run folder that holds a variant (experiments/plots.py)
+        "variant_hparams": {
+            variant: {k: float(v[i]) for k, v in dataclasses.asdict(hp).items()}
+            for variant, i in {m[0]: i for i, m in enumerate(members)}.items()  # seeds share them
+        },
         "seeds": seeds,  # all hosts' (`members` holds this host's)
         "members": members,
         "devices": devices,

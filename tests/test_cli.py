@@ -73,6 +73,7 @@ def test_run_directory_files_and_fields(full_run):
     cfg = json.loads(Path(os.path.join(out, "config.json")).read_text())
     assert cfg["config"]["task"] == "maze" and cfg["seeds"] == [0, 1]
     assert "jax" in cfg["versions"] and cfg["device"]
+    assert cfg["variant_hparams"] == {cfg["config"]["variant"]: cfg["hparams"]}
     r = rows(out)
     assert len(r) == 6 * 2  # 6 evaluations x 2 seeds
     for row in r:

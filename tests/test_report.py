@@ -63,6 +63,14 @@ def test_plot_step_ticks_are_short():
     assert labels == ["0", "500", "50k", "150k", "1.5M"]
 
 
+def _edit_record(run, **fields):
+    path = os.path.join(run, "config.json")
+    with open(path) as f:
+        record = json.load(f)
+    with open(path, "w") as f:
+        json.dump({**record, **fields}, f)
+
+
 def test_plot_warns_when_it_pools_runs_of_different_settings(tmp_path, capsys):
     from experiments import plots
 
@@ -71,12 +79,25 @@ def test_plot_warns_when_it_pools_runs_of_different_settings(tmp_path, capsys):
     _fake_run(b, "push", "piper", [0.75])
     _fake_run(c, "push", "hier", [0.0])
     assert plots.pooling_conflicts([a, b, c]) == []  # same settings: seeds of one experiment
-    with open(os.path.join(b, "config.json")) as f:
-        record = json.load(f)
-    record["hparam_changes"] = {"pref_relabel_prob": 0.8}
-    with open(os.path.join(b, "config.json"), "w") as f:
-        json.dump(record, f)
+    _edit_record(b, hparam_changes={"pref_relabel_prob": 0.8})
     lines = plots.pooling_conflicts([a, b, c])
     assert len(lines) == 1 and "'piper'" in lines[0] and "hparams.pref_relabel_prob" in lines[0]
     plots.success_plot([a, b, c], str(tmp_path / "s.png"))
     assert "warning" in capsys.readouterr().err
+    # The values in force are compared where recorded: `--set` of a default is no difference,
+    # and a folder of several variants is read for the variant plotted.
+    _edit_record(a, hparams={"pref_relabel_prob": 1.0})
+    _edit_record(b, hparam_changes={"pref_relabel_prob": 1.0}, hparams={"pref_relabel_prob": 1.0})
+    assert plots.pooling_conflicts([a, b]) == []
+    _edit_record(
+        b,
+        members=[["piper_no_hr", 0], ["piper", 0]],
+        hparams={"pref_relabel_prob": 0.0},
+        hparam_changes={},
+        variant_hparams={
+            "piper_no_hr": {"pref_relabel_prob": 0.0},
+            "piper": {"pref_relabel_prob": 0.8},
+        },
+    )
+    lines = plots.pooling_conflicts([a, b])
+    assert len(lines) == 1 and "hparams.pref_relabel_prob" in lines[0]

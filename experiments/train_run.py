@@ -243,14 +243,29 @@ def run(args) -> int:
 
 def _refuse_changed_hparam_defaults(out: str, record: dict, hparams: pj.HParams) -> None:
     """A run is resumed with its hparams rebuilt from today's defaults plus its recorded
-    changes; where a default has changed since it was written (the first member's values are
-    recorded), it would go on with other settings, so it is refused instead."""
-    old = record.get("hparams", {})
-    now = {k: float(v[0]) for k, v in dataclasses.asdict(hparams).items()}
-    changed = [k for k in sorted(now) if k in old and not np.isclose(old[k], now[k], rtol=1e-6)]
+    changes; where a default has changed since it was written, it would go on with other
+    settings, so it is refused instead. Checked for the first member (`hparams`) and, where
+    recorded, for every variant of the folder (`variant_hparams`)."""
+    members = [tuple(m) for m in record["members"]]
+    index = {variant: i for i, (variant, _) in enumerate(members)}  # seeds share their values
+    recorded = [(members[0][0], record.get("hparams", {}))]
+    recorded += list(record.get("variant_hparams", {}).items())
+    stacked = dataclasses.asdict(hparams)
+    changed = {}  # (key, old, new) -> variants
+    for variant, old in recorded:
+        if variant not in index:
+            continue
+        now = {k: float(v[index[variant]]) for k, v in stacked.items()}
+        for k in sorted(now):
+            if k in old and not np.isclose(old[k], now[k], rtol=1e-6):
+                changed.setdefault((k, old[k], now[k]), set()).add(variant)
     if changed:
-        what = ", ".join(f"{k} {old[k]:g} -> {now[k]:g}" for k in changed)
-        sets = " ".join(f"--set {k}={old[k]:g}" for k in changed)
+        several = len(index) > 1
+        what = ", ".join(
+            f"{k} {o:g} -> {n:g}" + (f" ({', '.join(sorted(vs))})" if several else "")
+            for (k, o, n), vs in changed.items()
+        )
+        sets = " ".join(dict.fromkeys(f"--set {k}={o:g}" for k, o, _ in changed))
         raise UsageError(
             f"cannot resume {out!r}: hparam defaults changed since it was written ({what}); "
             f"a new run with {sets} repeats the old settings"

@@ -1,5 +1,6 @@
 """The piper-jax command line end to end at toy size: files, resume, SIGINT, bad input."""
 
+import dataclasses
 import json
 import os
 import signal
@@ -177,6 +178,29 @@ def test_resume_after_an_hparam_default_changed_is_refused(full_run, tmp_path, c
     assert err.count("\n") == 0 and "pref_relabel_prob 0.8 -> 1" in err
     assert "--set pref_relabel_prob=0.8" in err
     assert Path(os.path.join(out, "metrics.jsonl")).read_text() == before
+
+
+def test_resume_checks_every_variant_of_a_folder_for_changed_defaults(full_run):
+    """A folder of several variants records each one's values (`variant_hparams`); a changed
+    default of any of them refuses the resume, not only the first member's."""
+    from experiments import run_dir, train_run
+    from experiments.errors import UsageError
+
+    record = json.loads(Path(os.path.join(full_run[0], "config.json")).read_text())
+    cfg = run_dir.config_from_json(record["config"])
+    members = [("piper_no_hr", 0), ("piper", 0)]
+    hp = train_run._hparams(cfg, {}, members)
+    values = {
+        v: {k: float(x[i]) for k, x in dataclasses.asdict(hp).items()}
+        for i, (v, _) in enumerate(members)
+    }
+    assert values["piper_no_hr"]["pref_relabel_prob"] == 0.0
+    new = {"members": members, "hparams": values["piper_no_hr"], "variant_hparams": values}
+    train_run._refuse_changed_hparam_defaults("X", new, hp)  # as written: resumes
+    old_piper = {**values["piper"], "pref_relabel_prob": 0.8}
+    old = {**new, "variant_hparams": {**values, "piper": old_piper}}
+    with pytest.raises(UsageError, match=r"pref_relabel_prob 0.8 -> 1 \(piper\)"):
+        train_run._refuse_changed_hparam_defaults("X", old, hp)
 
 
 def test_eval_and_plot(full_run, tmp_path):

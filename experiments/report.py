@@ -90,6 +90,7 @@ def run(roots: list[str], out: str) -> int:
     """Copies the runs' small files into `out/<task>/`, plots each task, writes the summary."""
     runs = find_runs(roots)
     by_task: dict[str, list[str]] = defaultdict(list)
+    source: dict[str, str] = {}  # destination folder -> the run copied there
     for run_dir in runs:
         record = _record(run_dir)
         task = record["config"]["task"]
@@ -98,6 +99,12 @@ def run(roots: list[str], out: str) -> int:
         if host["count"] > 1:  # one folder per host of a multi-host run
             name = f"{name}-host{host['index']}"
         dest = os.path.join(out, task, name)
+        if dest in source:  # one would overwrite the other's files
+            raise UsageError(
+                f"{source[dest]!r} and {run_dir!r} are both {task}/{name}: report them with "
+                "separate --out folders"
+            )
+        source[dest] = run_dir
         os.makedirs(dest, exist_ok=True)
         for f in ("metrics.jsonl", "config.json"):
             src, dst = os.path.join(run_dir, f), os.path.join(dest, f)

@@ -56,6 +56,14 @@ def test_report_refuses_a_folder_without_runs(tmp_path):
         report.run([str(tmp_path)], str(tmp_path / "out"))
 
 
+def test_report_refuses_two_runs_of_one_task_and_method(tmp_path):
+    """Two sweeps' runs of push/piper would share one destination folder and overwrite."""
+    _fake_run(str(tmp_path / "a" / "push" / "piper"), "push", "piper", [0.5])
+    _fake_run(str(tmp_path / "b" / "push" / "piper"), "push", "piper", [0.25])
+    with pytest.raises(report.UsageError, match="are both push/piper"):
+        report.run([str(tmp_path / "a"), str(tmp_path / "b")], str(tmp_path / "out"))
+
+
 def test_plot_step_ticks_are_short():
     from experiments.plots import _steps_label
 

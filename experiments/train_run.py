@@ -170,6 +170,14 @@ def _hparams(cfg: pj.TrainConfig, changes: dict, members: list[tuple[str, int]])
     )
 
 
+def variant_hparams(hparams: pj.HParams, members: list[tuple[str, int]]) -> dict[str, dict]:
+    """variant -> its hparams as floats, read from the stacked per-member `hparams` (a
+    variant's seeds share their values)."""
+    stacked = dataclasses.asdict(hparams)
+    index = {variant: i for i, (variant, _) in enumerate(members)}
+    return {v: {k: float(x[i]) for k, x in stacked.items()} for v, i in index.items()}
+
+
 def _checkpoint_chunks(trainer: pj.Trainer, every_env_steps: int | None) -> int:
     if not every_env_steps:
         return max(1, trainer.num_chunks // 10)
@@ -201,10 +209,7 @@ def run(args) -> int:
         "hparams": {k: float(v[0]) for k, v in dataclasses.asdict(hp).items()},
         # each variant's own values: `hparams` is the first member's, and plots compare the
         # settings of every run folder that holds a variant (experiments/plots.py)
-        "variant_hparams": {
-            variant: {k: float(v[i]) for k, v in dataclasses.asdict(hp).items()}
-            for variant, i in {m[0]: i for i, m in enumerate(members)}.items()  # seeds share them
-        },
+        "variant_hparams": variant_hparams(hp, members),
         "seeds": seeds,  # all hosts' (`members` holds this host's)
         "members": members,
         "devices": devices,
@@ -247,20 +252,17 @@ def _refuse_changed_hparam_defaults(out: str, record: dict, hparams: pj.HParams)
     settings, so it is refused instead. Checked for the first member (`hparams`) and, where
     recorded, for every variant of the folder (`variant_hparams`)."""
     members = [tuple(m) for m in record["members"]]
-    index = {variant: i for i, (variant, _) in enumerate(members)}  # seeds share their values
+    in_force = variant_hparams(hparams, members)
     recorded = [(members[0][0], record.get("hparams", {}))]
     recorded += list(record.get("variant_hparams", {}).items())
-    stacked = dataclasses.asdict(hparams)
     changed = {}  # (key, old, new) -> variants
     for variant, old in recorded:
-        if variant not in index:
-            continue
-        now = {k: float(v[index[variant]]) for k, v in stacked.items()}
+        now = in_force.get(variant, {})
         for k in sorted(now):
             if k in old and not np.isclose(old[k], now[k], rtol=1e-6):
                 changed.setdefault((k, old[k], now[k]), set()).add(variant)
     if changed:
-        several = len(index) > 1
+        several = len(in_force) > 1
         what = ", ".join(
             f"{k} {o:g} -> {n:g}" + (f" ({', '.join(sorted(vs))})" if several else "")
             for (k, o, n), vs in changed.items()

@@ -1,6 +1,5 @@
 """The piper-jax command line end to end at toy size: files, resume, SIGINT, bad input."""
 
-import dataclasses
 import json
 import os
 import signal
@@ -190,10 +189,7 @@ def test_resume_checks_every_variant_of_a_folder_for_changed_defaults(full_run):
     cfg = run_dir.config_from_json(record["config"])
     members = [("piper_no_hr", 0), ("piper", 0)]
     hp = train_run._hparams(cfg, {}, members)
-    values = {
-        v: {k: float(x[i]) for k, x in dataclasses.asdict(hp).items()}
-        for i, (v, _) in enumerate(members)
-    }
+    values = train_run.variant_hparams(hp, members)
     assert values["piper_no_hr"]["pref_relabel_prob"] == 0.0
     new = {"members": members, "hparams": values["piper_no_hr"], "variant_hparams": values}
     train_run._refuse_changed_hparam_defaults("X", new, hp)  # as written: resumes

@@ -33,6 +33,15 @@ def curves(rows: list[dict]) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarr
     return out
 
 
+def recorded_hparams(record: dict) -> dict[str, dict]:
+    """variant -> the hparams a run record wrote for it: `variant_hparams`, or for a record
+    written before that field only the first member's `hparams`."""
+    if "variant_hparams" in record:
+        return record["variant_hparams"]
+    members = record.get("members", [])
+    return {members[0][0]: record["hparams"]} if members and "hparams" in record else {}
+
+
 def settings(run_dir: str, variant: str) -> dict:
     """What a run folder asked of `variant`, less its seeds: the config, the preset, the env's
     settings and the variant's hyper-parameters; {} without config.json."""
@@ -44,11 +53,9 @@ def settings(run_dir: str, variant: str) -> dict:
     out = {f"config.{k}": v for k, v in record.get("config", {}).items() if k != "variant"}
     out.update({f"env.{k}": v for k, v in record.get("env", {}).items()})
     out["preset"] = record.get("preset")
-    # The values in force where the folder recorded them for this variant (`hparams` is the
-    # first member's); else only what `--set` changed, absent keys at the variant's defaults.
-    hparams = record.get("variant_hparams", {}).get(variant)
-    if hparams is None and [m[0] for m in record.get("members", [])[:1]] == [variant]:
-        hparams = record.get("hparams")
+    # The values in force where the folder recorded them for this variant; else only what
+    # `--set` changed, absent keys at the variant's defaults.
+    hparams = recorded_hparams(record).get(variant)
     out["resolved"] = hparams is not None
     for k, v in (hparams if hparams is not None else record.get("hparam_changes", {})).items():
         out[f"hparams.{k}"] = v

@@ -202,14 +202,15 @@ def run(args) -> int:
     prepare_out_dir(out, args.overwrite)
     trainer = pj.make_train(cfg)
     hp = _hparams(cfg, hp_changes, members)
+    per_variant = variant_hparams(hp, members)
     device = jax.devices()[0]
     record = {
         "config": run_dir.config_to_json(cfg),
         "hparam_changes": hp_changes,
-        "hparams": {k: float(v[0]) for k, v in dataclasses.asdict(hp).items()},
-        # each variant's own values: `hparams` is the first member's, and plots compare the
-        # settings of every run folder that holds a variant (experiments/plots.py)
-        "variant_hparams": variant_hparams(hp, members),
+        "hparams": per_variant[members[0][0]],  # the first member's
+        # each variant's own values: plots compare the settings of every run folder that
+        # holds a variant, and resume checks them (plots.recorded_hparams reads them)
+        "variant_hparams": per_variant,
         "seeds": seeds,  # all hosts' (`members` holds this host's)
         "members": members,
         "devices": devices,
@@ -249,14 +250,12 @@ def run(args) -> int:
 def _refuse_changed_hparam_defaults(out: str, record: dict, hparams: pj.HParams) -> None:
     """A run is resumed with its hparams rebuilt from today's defaults plus its recorded
     changes; where a default has changed since it was written, it would go on with other
-    settings, so it is refused instead. Checked for the first member (`hparams`) and, where
-    recorded, for every variant of the folder (`variant_hparams`)."""
+    settings, so it is refused instead. Checked for every variant the record wrote values for
+    (the first member only, in records older than `variant_hparams`)."""
     members = [tuple(m) for m in record["members"]]
     in_force = variant_hparams(hparams, members)
-    recorded = [(members[0][0], record.get("hparams", {}))]
-    recorded += list(record.get("variant_hparams", {}).items())
     changed = {}  # (key, old, new) -> variants
-    for variant, old in recorded:
+    for variant, old in plots.recorded_hparams(record).items():
         now = in_force.get(variant, {})
         for k in sorted(now):
             if k in old and not np.isclose(old[k], now[k], rtol=1e-6):

@@ -169,14 +169,18 @@ def test_resume_after_an_hparam_default_changed_is_refused(full_run, tmp_path, c
     path = os.path.join(out, "config.json")
     record = json.loads(Path(path).read_text())
     assert record["hparams"]["pref_relabel_prob"] == 1.0
-    record["hparams"]["pref_relabel_prob"] = 0.800000011920929  # float32 0.8, as written
-    Path(path).write_text(json.dumps(record))
+    # as that code wrote it: float32 0.8 in every recorded copy, then (older still) without
+    # `variant_hparams`, where only the first member's `hparams` holds it
+    for values in [record["hparams"], *record["variant_hparams"].values()]:
+        values["pref_relabel_prob"] = 0.800000011920929
     before = Path(os.path.join(out, "metrics.jsonl")).read_text()
-    assert main(["resume", "--run", out]) == 2
-    err = capsys.readouterr().err.strip()
-    assert err.count("\n") == 0 and "pref_relabel_prob 0.8 -> 1" in err
-    assert "--set pref_relabel_prob=0.8" in err
-    assert Path(os.path.join(out, "metrics.jsonl")).read_text() == before
+    for written in (record, {k: v for k, v in record.items() if k != "variant_hparams"}):
+        Path(path).write_text(json.dumps(written))
+        assert main(["resume", "--run", out]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.count("\n") == 0 and "pref_relabel_prob 0.8 -> 1" in err
+        assert "--set pref_relabel_prob=0.8" in err
+        assert Path(os.path.join(out, "metrics.jsonl")).read_text() == before
 
 
 def test_resume_checks_every_variant_of_a_folder_for_changed_defaults(full_run):

@@ -220,7 +220,17 @@ def test_rflat_end_to_end():
     assert np.isfinite(np.asarray(metrics["low/critic_loss"])).all()
 
 
-@pytest.mark.parametrize("task", ["pick_place", "push", "hollow", "kitchen"])
+# hollow stands for the three tabletop tasks (one env family; each env has its own tests in
+# test_manipulation): pick_place and push, a minute's compile each on CI, run with -m slow
+@pytest.mark.parametrize(
+    "task",
+    [
+        pytest.param("pick_place", marks=pytest.mark.slow),
+        pytest.param("push", marks=pytest.mark.slow),
+        "hollow",
+        "kitchen",
+    ],
+)
 def test_piper_on_every_task(task):
     trainer = pj.make_train(tiny(task, "piper"))
     state = jax.jit(trainer.init)(jax.random.PRNGKey(0), pj.default_hparams(task))

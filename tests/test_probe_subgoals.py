@@ -27,9 +27,16 @@ def _toy_run(out: str, seeds: list[str], steps: int) -> None:
     assert main(toy) == 0
 
 
-def test_probe_reports_each_member(tmp_path):
-    out = str(tmp_path / "run")
+@pytest.fixture(scope="module")
+def toy_run(tmp_path_factory) -> str:
+    """One two-seed toy run that both probes read (a training compile is most of their cost)."""
+    out = str(tmp_path_factory.mktemp("probe") / "run")
     _toy_run(out, ["0", "1"], 2 * 2 * HORIZON)
+    return out
+
+
+def test_probe_reports_each_member(toy_run):
+    out = toy_run
     rows = probe_subgoals.probe(out, episodes=2)
     # every evaluation of training reports the same demo check
     text = pathlib.Path(out, "metrics.jsonl").read_text()
@@ -53,13 +60,12 @@ def test_probe_reports_each_member(tmp_path):
         assert np.isfinite(r["own_subgoal_distance_m"]) and r["own_subgoal_distance_m"] >= 0.0
 
 
-def test_actor_probe_reads_agent_and_demo_states(tmp_path):
+def test_actor_probe_reads_agent_and_demo_states(toy_run):
     from experiments import probe_actor
 
-    out = str(tmp_path / "run")
-    _toy_run(out, ["3"], 2 * HORIZON)
-    (row,) = probe_actor.probe(out, states=16)
-    assert (row["variant"], row["seed"]) == ("hier", 3)
+    rows = probe_actor.probe(toy_run, states=16)
+    assert [(r["variant"], r["seed"]) for r in rows] == [("hier", 0), ("hier", 1)]
+    row = rows[1]
     assert row["agent"]["states"] == 16 and row["demo"]["states"] == HORIZON
     assert len(row["demo_per_step"]) == HORIZON
     assert np.array(row["agent"]["pre_tanh_percentiles"]).shape == (4, 5)  # action dims x pcts

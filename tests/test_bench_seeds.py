@@ -5,6 +5,9 @@ from toy import TINY
 
 from experiments import bench_seeds
 
+# -m slow: checks a benchmark script (run it before a GPU call); a minute of compiling on CI
+pytestmark = pytest.mark.slow
+
 
 def test_projected_row_adds_up():
     toy = {**TINY, "num_envs": 1, "steps_per_chunk": 1, "total_env_steps": 4 * 225}

@@ -221,14 +221,15 @@ def test_rflat_end_to_end():
 
 
 # hollow stands for the three tabletop tasks (one env family; each env has its own tests in
-# test_manipulation): pick_place and push, a minute's compile each on CI, run with -m slow
+# test_manipulation). pick_place, push and kitchen (whose env, demo and primitives have their own
+# tests) run with -m slow: one to two minutes of compiling each on the CI machine
 @pytest.mark.parametrize(
     "task",
     [
         pytest.param("pick_place", marks=pytest.mark.slow),
         pytest.param("push", marks=pytest.mark.slow),
         "hollow",
-        "kitchen",
+        pytest.param("kitchen", marks=pytest.mark.slow),
     ],
 )
 def test_piper_on_every_task(task):

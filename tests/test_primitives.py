@@ -10,17 +10,24 @@ import envs_mjx
 from envs_mjx import gripper, kitchen
 from envs_mjx.primitives import make_primitives
 
+# (env, primitives, steps) by id -> one compiled episode for any high action (the closure keeps
+# env and primitives alive, so their ids stay theirs)
+_EPISODES: dict = {}
+
 
 def _run(env, prims, high_action, steps: int, key=0):
     """The state after `steps` env steps of one primitive, from a reset."""
+    name = (id(env), id(prims), steps)
+    if name not in _EPISODES:
 
-    def body(state, _):
-        return env.step(state, prims.action(state, high_action)), None
+        def episode(k, action):
+            def body(state, _):
+                return env.step(state, prims.action(state, action)), None
 
-    def episode(k):
-        return jax.lax.scan(body, env.reset(k), None, length=steps)[0]
+            return jax.lax.scan(body, env.reset(k), None, length=steps)[0]
 
-    return jax.jit(episode)(jax.random.PRNGKey(key))
+        _EPISODES[name] = jax.jit(episode)
+    return _EPISODES[name](jax.random.PRNGKey(key), jnp.asarray(high_action))
 
 
 def _args_for(prims, target) -> np.ndarray:

@@ -10,6 +10,9 @@ import pytest
 from experiments import probe_subgoals
 from experiments.cli import main
 
+# -m slow: diagnostic probes of #8, not the product's path; minutes of compiling on CI
+pytestmark = pytest.mark.slow
+
 HORIZON, K = 21, 7  # three windows: the demo grasps, carries, then holds the cube at the goal
 
 

@@ -232,6 +232,7 @@ def test_demo_action_clip_bounds_the_stored_demo():
     np.testing.assert_allclose(b, np.clip(a, -0.9, 0.9))
 
 
+@pytest.mark.slow  # a push compile; SAC-Dense also runs in test_every_variant_on_every_task
 def test_sac_dense_reads_the_dense_reward():
     trainer = pj.make_train(tiny("push", "sac_dense"))
     assert trainer.env.config.reward_type == "dense"
@@ -365,7 +366,15 @@ def test_numerics_options_reach_the_products():
         pj.make_train(tiny("maze", "hier", compute_dtype="float16"))
 
 
-@pytest.mark.parametrize("mode", ["step", "episode", "grad"])
+# "step" (the default) runs here; the other two modes, a compile each, with -m slow
+@pytest.mark.parametrize(
+    "mode",
+    [
+        "step",
+        pytest.param("episode", marks=pytest.mark.slow),
+        pytest.param("grad", marks=pytest.mark.slow),
+    ],
+)
 def test_polyak_every_moves_targets_a_known_amount(mode):
     # With every learning rate at 0 the online networks stay put, so targets started at zero
     # end one training step (2 envs) at (1 - p^n) * online: n = 1 update per training step

@@ -16,6 +16,13 @@ def _jax_version() -> tuple[int, ...]:
     return tuple(int(p) for p in text.split(".")[:3] if p.isdigit())
 
 
+def default_cache_dir() -> str:
+    """The persistent compilation cache's folder: `PIPER_JAX_CACHE`, else ~/.cache/piper_jax/xla."""
+    return os.environ.get(
+        "PIPER_JAX_CACHE", os.path.join(os.path.expanduser("~"), ".cache", "piper_jax", "xla")
+    )
+
+
 def configure(cache_dir: str | None = None) -> None:
     """Sets the CPU XLA flag MJX needs on jax < 0.11 and turns on the compilation cache.
 
@@ -29,9 +36,7 @@ def configure(cache_dir: str | None = None) -> None:
             os.environ["XLA_FLAGS"] = f"{flags} {_FUSION_FLAG}".strip()
     import jax
 
-    cache = cache_dir or os.environ.get(
-        "PIPER_JAX_CACHE", os.path.join(os.path.expanduser("~"), ".cache", "piper_jax", "xla")
-    )
+    cache = cache_dir or default_cache_dir()
     jax.config.update("jax_compilation_cache_dir", cache)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)

@@ -232,6 +232,13 @@ def test_demo_action_clip_bounds_the_stored_demo():
     np.testing.assert_allclose(b, np.clip(a, -0.9, 0.9))
 
 
+def test_sac_dense_is_built_on_the_dense_reward():
+    # no compile: the default suite keeps the wiring; the slow test below runs a chunk
+    trainer = pj.make_train(tiny("push", "sac_dense"))
+    assert trainer.env.config.reward_type == "dense"
+    assert float(pj.default_hparams("push", "sac_dense").relabel_prob) == 0.0
+
+
 @pytest.mark.slow  # a push compile; SAC-Dense also runs in test_every_variant_on_every_task
 def test_sac_dense_reads_the_dense_reward():
     trainer = pj.make_train(tiny("push", "sac_dense"))

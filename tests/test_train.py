@@ -232,19 +232,23 @@ def test_demo_action_clip_bounds_the_stored_demo():
     np.testing.assert_allclose(b, np.clip(a, -0.9, 0.9))
 
 
-def test_sac_dense_is_built_on_the_dense_reward():
-    # no compile: the default suite keeps the wiring; the slow test below runs a chunk
-    trainer = pj.make_train(tiny("push", "sac_dense"))
-    assert trainer.env.config.reward_type == "dense"
-    assert float(pj.default_hparams("push", "sac_dense").relabel_prob) == 0.0
-
-
-@pytest.mark.slow  # a push compile; SAC-Dense also runs in test_every_variant_on_every_task
-def test_sac_dense_reads_the_dense_reward():
+def _sac_dense_on_push():
+    """SAC-Dense's trainer and hyper-parameters on push, its wiring checked (no compile)."""
     trainer = pj.make_train(tiny("push", "sac_dense"))
     assert trainer.env.config.reward_type == "dense"
     hp = pj.default_hparams("push", "sac_dense")
     assert float(hp.relabel_prob) == 0.0
+    return trainer, hp
+
+
+def test_sac_dense_is_built_on_the_dense_reward():
+    # the default suite keeps the wiring; the slow test below also runs a chunk
+    _sac_dense_on_push()
+
+
+@pytest.mark.slow  # a push compile; SAC-Dense also runs in test_every_variant_on_every_task
+def test_sac_dense_reads_the_dense_reward():
+    trainer, hp = _sac_dense_on_push()
     state = jax.jit(trainer.init)(jax.random.PRNGKey(0), hp)
     state, metrics = jax.jit(trainer.run_chunk)(state)
     stored = np.asarray(state.low_buffer.data.reward[: int(state.low_buffer.size)])

@@ -276,7 +276,6 @@ def test_sweep_groups_variants_and_plot_merges(tmp_path):
         ["flat"],
     ]
     out = str(tmp_path / "sweep")
-    # two groups of flat-sized programs: SAC-Dense compiles in about two thirds of HIER's time
     toy = [a for a in TOY if a not in ("--task", "maze", "--variant", "flat")]
     res = cli(
         "sweep",
@@ -284,7 +283,7 @@ def test_sweep_groups_variants_and_plot_merges(tmp_path):
         "maze",
         "--variants",
         "flat",
-        "sac_dense",
+        "hier",
         *toy,
         "--total-steps",
         "1800",
@@ -292,8 +291,8 @@ def test_sweep_groups_variants_and_plot_merges(tmp_path):
         out,
     )
     assert res.returncode == 0, res.stderr
-    assert sorted(os.listdir(os.path.join(out, "maze"))) == ["flat", "sac_dense"]
-    assert {r["variant"] for r in rows(os.path.join(out, "maze", "sac_dense"))} == {"sac_dense"}
+    assert sorted(os.listdir(os.path.join(out, "maze"))) == ["flat", "hier"]
+    assert {r["variant"] for r in rows(os.path.join(out, "maze", "hier"))} == {"hier"}
     png = str(tmp_path / "sweep.png")
     assert main(["plot", out, "--out", png]) == 0 and os.path.isfile(png)
 

@@ -89,11 +89,11 @@ def test_hosts_take_interleaved_members_and_their_own_directory():
 
 @pytest.fixture(scope="module")
 def sharded_and_single(tmp_path_factory):
-    """The toy run with 3 seeds on 2 devices (padded to 4) and on 1 device, two chunks long."""
+    """The toy run with 3 seeds on 2 devices (padded to 4) and on 1 device."""
     root = tmp_path_factory.mktemp("shard")
     env = _env()
     two, one = str(root / "two"), str(root / "one")
-    args = [*_toy(["0", "1", "2"]), "--total-steps", "1800"]
+    args = _toy(["0", "1", "2"])
     r2 = _cli("train", *args, "--devices", "2", "--out", two, env=env)
     assert r2.returncode == 0, r2.stderr[-3000:]
     r1 = _cli("train", *args, "--devices", "1", "--out", one, env=env)
@@ -105,7 +105,7 @@ def test_sharded_run_matches_single_device(sharded_and_single):
     two, one, stdout, _ = sharded_and_single
     assert "2 devices" in stdout and "padded to 4" in stdout
     a, b = rows(two), rows(one)
-    assert len(a) == len(b) == 3 * 2  # 3 seeds x 2 evaluations, no padded member written
+    assert len(a) == len(b) == 3 * 6  # 3 seeds x 6 evaluations, no padded member written
     for x, y in zip(a, b, strict=True):
         assert x.keys() == y.keys()
         for key in x:

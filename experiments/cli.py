@@ -71,6 +71,11 @@ def _cmd_variants(args) -> int:
         "hier": "two-level SAC, high level rewarded by the summed sparse env reward",
         "flat": "single-level SAC with hindsight relabelling",
         "rflat": "single-level SAC on a PiL-preference reward model with target network",
+        "sac_dense": "single-level SAC on the task's hand-designed dense reward",
+        "hac": "HAC: two-level, hindsight actions and goals, subgoal-test penalties",
+        "dac": "DAC: single-level SAC on a discriminator's reward (demo vs agent transitions)",
+        "raps": "RAPS: the high level picks parameterised primitives, no low-level learner",
+        "pebble_dense": "PEBBLE: ensemble reward model from a dense-reward scripted teacher",
     }
     for name in piper_jax.VARIANTS:
         kind = "two-level" if name in piper_jax.HIERARCHICAL else "single-level"

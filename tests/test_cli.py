@@ -334,6 +334,11 @@ def test_tasks_and_variants_list(capsys):
     assert main(["variants"]) == 0
     out = capsys.readouterr().out
     assert "piper_no_target" in out and "sac_dense" in out
+    # Every variant is described, not only named.
+    for line in out.strip().splitlines():
+        if line.split()[0] in ("Failed", "WARNING"):
+            continue
+        assert len(line.split()) > 2, line
 
 
 def test_bench_envs_writes_its_table(tmp_path):

@@ -62,24 +62,11 @@ def _cmd_tasks(args) -> int:
 
 def _cmd_variants(args) -> int:
     import piper_jax
+    from piper_jax.config import VARIANT_NOTES
 
-    notes = {
-        "piper": "PIPER: PiL preferences + hindsight goals + value regulariser + target reward",
-        "piper_no_v": "PIPER without the value regulariser (alpha = 0)",
-        "piper_no_hr": "PIPER without hindsight goals in the preference labels",
-        "piper_no_target": "PIPER relabelling with the online reward model (no target network)",
-        "hier": "two-level SAC, high level rewarded by the summed sparse env reward",
-        "flat": "single-level SAC with hindsight relabelling",
-        "rflat": "single-level SAC on a PiL-preference reward model with target network",
-        "sac_dense": "single-level SAC on the task's hand-designed dense reward",
-        "hac": "HAC: two-level, hindsight actions and goals, subgoal-test penalties",
-        "dac": "DAC: single-level SAC on a discriminator's reward (demo vs agent transitions)",
-        "raps": "RAPS: the high level picks parameterised primitives, no low-level learner",
-        "pebble_dense": "PEBBLE: ensemble reward model from a dense-reward scripted teacher",
-    }
     for name in piper_jax.VARIANTS:
         kind = "two-level" if name in piper_jax.HIERARCHICAL else "single-level"
-        print(f"{name:16s} {kind:13s} {notes.get(name, '')}")
+        print(f"{name:16s} {kind:13s} {VARIANT_NOTES[name]}")
     return 0
 
 

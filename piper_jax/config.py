@@ -25,20 +25,23 @@ HIERARCHICAL = ("hier", "piper", "piper_no_v", "piper_no_hr", "piper_no_target",
 FLAT = ("flat", "rflat", "sac_dense", "dac", "pebble_dense")
 PIPER_VARIANTS = ("piper", "piper_no_v", "piper_no_hr", "piper_no_target")
 PREFERENCE_VARIANTS = (*PIPER_VARIANTS, "rflat")
-IMPLEMENTED_VARIANTS = (
-    "piper",
-    "piper_no_v",
-    "piper_no_hr",
-    "piper_no_target",
-    "hier",
-    "flat",
-    "rflat",
-    "sac_dense",
-    "hac",
-    "dac",
-    "raps",
-    "pebble_dense",
-)
+# Every variant the trainer runs, in the order listings use, with a one-line description
+# (`piper-jax variants` prints it).
+VARIANT_NOTES: dict[str, str] = {
+    "piper": "PIPER: PiL preferences + hindsight goals + value regulariser + target reward",
+    "piper_no_v": "PIPER without the value regulariser (alpha = 0)",
+    "piper_no_hr": "PIPER without hindsight goals in the preference labels",
+    "piper_no_target": "PIPER relabelling with the online reward model (no target network)",
+    "hier": "two-level SAC, high level rewarded by the summed sparse env reward",
+    "flat": "single-level SAC with hindsight relabelling",
+    "rflat": "single-level SAC on a PiL-preference reward model with target network",
+    "sac_dense": "single-level SAC on the task's hand-designed dense reward",
+    "hac": "HAC: two-level, hindsight actions and goals, subgoal-test penalties",
+    "dac": "DAC: single-level SAC on a discriminator's reward (demo vs agent transitions)",
+    "raps": "RAPS: the high level picks parameterised primitives, no low-level learner",
+    "pebble_dense": "PEBBLE: ensemble reward model from a dense-reward scripted teacher",
+}
+IMPLEMENTED_VARIANTS = tuple(VARIANT_NOTES)
 
 # Per-task numbers from the paper (Section 5.1) and the released code (facts file).
 TASK_PRESETS: dict[str, dict[str, Any]] = {

@@ -334,11 +334,13 @@ def test_tasks_and_variants_list(capsys):
     assert main(["variants"]) == 0
     out = capsys.readouterr().out
     assert "piper_no_target" in out and "sac_dense" in out
-    # Every variant is described, not only named.
-    for line in out.strip().splitlines():
-        if line.split()[0] in ("Failed", "WARNING"):
-            continue
-        assert len(line.split()) > 2, line
+    # Every variant is described, not only named: its line carries its description.
+    from piper_jax import VARIANTS
+    from piper_jax.config import VARIANT_NOTES
+
+    lines = {line.split()[0]: line for line in out.strip().splitlines() if line.strip()}
+    for name in VARIANTS:
+        assert VARIANT_NOTES[name] and VARIANT_NOTES[name] in lines[name], name
 
 
 def test_bench_envs_writes_its_table(tmp_path):

@@ -36,6 +36,10 @@ TOY = [
     "updates_per_episode=1",
     "--set",
     "env_overrides=[['horizon',30],['subgoal_period',15]]",
+    # the buffer's size fixed, not derived from --total-steps: a test that runs the toy longer or
+    # shorter then compiles the same program as full_run and reads it from the cache
+    "--set",
+    "buffer_episodes=180",
     "--num-envs",
     "2",
 ]
@@ -283,7 +287,7 @@ def test_sweep_groups_variants_and_plot_merges(tmp_path):
         "maze",
         "--variants",
         "flat",
-        "hier",
+        "sac_dense",  # a second single-level program: cheaper to compile than a hierarchy
         *toy,
         "--total-steps",
         "1800",
@@ -291,8 +295,8 @@ def test_sweep_groups_variants_and_plot_merges(tmp_path):
         out,
     )
     assert res.returncode == 0, res.stderr
-    assert sorted(os.listdir(os.path.join(out, "maze"))) == ["flat", "hier"]
-    assert {r["variant"] for r in rows(os.path.join(out, "maze", "hier"))} == {"hier"}
+    assert sorted(os.listdir(os.path.join(out, "maze"))) == ["flat", "sac_dense"]
+    assert {r["variant"] for r in rows(os.path.join(out, "maze", "sac_dense"))} == {"sac_dense"}
     png = str(tmp_path / "sweep.png")
     assert main(["plot", out, "--out", png]) == 0 and os.path.isfile(png)
 

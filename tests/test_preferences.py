@@ -190,12 +190,14 @@ def test_vmapped_variants_match_one_by_one(piper_maze):
     variants = ["piper", "piper_no_v", "piper_no_hr", "piper_no_target"]
     hps = [pj.default_hparams("maze", v) for v in variants]
     keys = jnp.stack([jax.random.PRNGKey(3)] * len(variants))
-    run = jax.jit(lambda k, h: trainer.run_chunk(trainer.init(k, h)))
     states, metrics = jax.jit(jax.vmap(lambda k, h: trainer.run_chunk(trainer.init(k, h))))(
         keys, pj.stack_hparams(hps)
     )
+    # one by one through the same two programs as the test above (jit caches on the function),
+    # so only the vmapped program is compiled here
+    init, run_chunk = jax.jit(trainer.init), jax.jit(trainer.run_chunk)
     for i, hp in enumerate(hps):
-        single, m = run(keys[i], hp)
+        single, m = run_chunk(init(keys[i], hp))
         np.testing.assert_allclose(
             np.asarray(m["reward/loss"]),
             np.asarray(metrics["reward/loss"][i]),

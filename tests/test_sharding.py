@@ -93,7 +93,9 @@ def sharded_and_single(tmp_path_factory):
     root = tmp_path_factory.mktemp("shard")
     env = _env()
     two, one = str(root / "two"), str(root / "one")
-    args = _toy(["0", "1", "2"])
+    # two evaluations (a chunk on each side of the first checkpoint), not the toy's six: the two
+    # cold compiles, not the steps, are what this fixture costs
+    args = [*_toy(["0", "1", "2"]), "--total-steps", "1800"]
     r2 = _cli("train", *args, "--devices", "2", "--out", two, env=env)
     assert r2.returncode == 0, r2.stderr[-3000:]
     r1 = _cli("train", *args, "--devices", "1", "--out", one, env=env)
@@ -105,7 +107,7 @@ def test_sharded_run_matches_single_device(sharded_and_single):
     two, one, stdout, _ = sharded_and_single
     assert "2 devices" in stdout and "padded to 4" in stdout
     a, b = rows(two), rows(one)
-    assert len(a) == len(b) == 3 * 6  # 3 seeds x 6 evaluations, no padded member written
+    assert len(a) == len(b) == 3 * 2  # 3 seeds x 2 evaluations, no padded member written
     for x, y in zip(a, b, strict=True):
         assert x.keys() == y.keys()
         for key in x:

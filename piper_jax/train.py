@@ -332,25 +332,26 @@ def make_train(config: TrainConfig) -> Trainer:
             & (state.step % config.pebble_query_every == 0)
             & (ps.feedback + pebble_spec.queries <= pebble_spec.budget)
         )
+
+        def ask(_, carry):
+            return pebble_lib.query(pebble_spec, carry[0], k_query, state.low_buffer, inputs)
+
         quiet = {"disagreement": jnp.float32(0.0), "ties": jnp.float32(0.0)}
-        ps, qmetrics = jax.lax.cond(
-            due,
-            lambda p: pebble_lib.query(pebble_spec, p, k_query, state.low_buffer, inputs),
-            lambda p: (p, quiet),
-            ps,
-        )
+        ps, qmetrics = _repeat_if(due, ask, (ps, quiet), 1)
 
-        def update(p, k):
-            return pebble_lib.update(
-                pebble_spec, p, k, config.reward_batch_size, inputs, state.hparams.reward_lr
+        keys = jax.random.split(k_update, reward_steps)
+
+        def update(i, carry):
+            p, sums = carry
+            p, m = pebble_lib.update(
+                pebble_spec, p, keys[i], config.reward_batch_size, inputs, state.hparams.reward_lr
             )
+            return p, jax.tree.map(jnp.add, sums, m)
 
-        def updates(p):
-            return jax.lax.scan(update, p, jax.random.split(k_update, reward_steps))
-
-        nothing = {"loss": jnp.zeros(reward_steps), "accuracy": jnp.zeros(reward_steps)}
-        ps, umetrics = jax.lax.cond(due, updates, lambda p: (p, nothing), ps)
-        metrics = {**qmetrics, **jax.tree.map(jnp.mean, umetrics), "feedback": ps.feedback}
+        nothing = {"loss": jnp.float32(0.0), "accuracy": jnp.float32(0.0)}
+        ps, sums = _repeat_if(due, update, (ps, nothing), reward_steps)
+        umetrics = jax.tree.map(lambda v: v / reward_steps, sums)  # the mean; 0 when not due
+        metrics = {**qmetrics, **umetrics, "feedback": ps.feedback}
         return state.replace(pebble=ps), {f"pebble/{m}": v for m, v in metrics.items()}
 
     def _update_normalizers(state: TrainState, ep: hierarchy.Episode) -> TrainState:
@@ -615,6 +616,18 @@ def make_train(config: TrainConfig) -> Trainer:
         num_chunks=num_chunks,
         env_steps_per_chunk=config.steps_per_chunk * steps_per_train_step,
     )
+
+
+def _repeat_if(due: jax.Array, body: Callable, carry, times: int):
+    """`carry = body(i, carry)` for `i < times` where `due`, else `carry` unchanged.
+
+    A while loop, not a `lax.cond`: under vmap over members a batched predicate turns `cond`
+    into a select that runs its work on every step, while a loop whose count is 0 for every
+    member runs nothing (PEBBLE's ensemble trains on a few dozen steps of a run).
+    """
+    count = jnp.where(due, times, 0)
+    step = lambda c: (c[0] + 1, body(c[0], c[1]))
+    return jax.lax.while_loop(lambda c: c[0] < count, step, (jnp.int32(0), carry))[1]
 
 
 def _with_precision(precision: str) -> Callable[[Callable], Callable]:

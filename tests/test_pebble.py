@@ -10,6 +10,7 @@ from toy import MAZE_EASY, tiny
 
 import piper_jax as pj
 from piper_jax import buffers, pebble
+from piper_jax.train import _repeat_if
 
 
 def _segments(returns) -> pebble.Segments:
@@ -80,6 +81,25 @@ def test_entropy_reward_grows_with_isolation():
     pts = jnp.concatenate([jnp.zeros((6, 2)), jnp.array([[10.0, 0.0]])])
     r = np.asarray(pebble.entropy_reward(pts, k=2))
     assert r[-1] > r[0] >= 0.0
+
+
+def test_gated_work_is_skipped_when_no_member_is_due():
+    """Under vmap the ensemble's sessions must cost nothing on steps where no seed is due (a
+    `lax.cond` on a batched predicate would run them on every step)."""
+    calls = []
+
+    def body(i, x):
+        jax.debug.callback(lambda: calls.append(1))
+        return x + i + 1.0
+
+    run = jax.jit(jax.vmap(lambda due, x: _repeat_if(due, body, x, 3)))
+    np.testing.assert_array_equal(run(jnp.array([True, False]), jnp.zeros(2)), [6.0, 0.0])
+    jax.effects_barrier()
+    assert len(calls) >= 3
+    calls.clear()
+    np.testing.assert_array_equal(run(jnp.array([False, False]), jnp.zeros(2)), [0.0, 0.0])
+    jax.effects_barrier()
+    assert not calls
 
 
 def test_pebble_dense_end_to_end_spends_its_budget():

@@ -12,6 +12,7 @@
 #               (13 files with gpu.txt: pack them)
 #   precision -> PIPER on the easy maze at the paper's sizes in TF32, float32 and bfloat16
 #   evidence -> reproduce maze "piper hier" with an evaluation every 36k env steps
+#   detach MODE ... / await SECONDS -> run a measurement longer than one call, then follow it
 #               (EVIDENCE_VARIANTS="piper" runs only those, each group its own process)
 # Usage on the device machine: bash experiments/gpu_bench.sh MODE [extra args]
 # At most 8 files come back from a call: point OUT at a staging folder and pack it
@@ -125,5 +126,31 @@ case "$what" in
     done
     wait
     ;;
+  detach)
+    # A measurement longer than one call (the device tool's limit is 10 minutes a command):
+    # `detach MODE ARGS...` starts `gpu_bench.sh MODE ARGS...` in its own process session
+    # (it outlives the call while the machine stays held) with OUT=/tmp/stage, records its
+    # start time, and returns; `await SECONDS` then follows it from the next calls.
+    mkdir -p /tmp/stage
+    date -u +%s >/tmp/stage/detached_start
+    OUT=/tmp/stage SKIP_WHEELS=1 setsid nohup bash "$0" "$@" >/tmp/stage/detached.log 2>&1 \
+      </dev/null &
+    echo $! >/tmp/stage/detached_pid
+    echo "detached pid $(cat /tmp/stage/detached_pid): $*" ;;
+  await)
+    # `await SECONDS`: wait up to SECONDS for the detached measurement, then bring back its
+    # logs so far, and everything it wrote (packed, with its wall time) once it has ended.
+    limit=${1:-540}; t=0; pid=$(cat /tmp/stage/detached_pid)
+    while kill -0 "$pid" 2>/dev/null && [ "$t" -lt "$limit" ]; do sleep 10; t=$((t + 10)); done
+    start=$(cat /tmp/stage/detached_start)
+    if kill -0 "$pid" 2>/dev/null; then
+      echo "still running after $(($(date -u +%s) - start)) s"
+      tail -n 3 /tmp/stage/*.log
+      nvidia-smi --query-gpu=utilization.gpu,memory.used --format=csv
+    else
+      echo "ended; wall $(($(date -u +%s) - start)) s since the start (polled every 10 s)" \
+        | tee /tmp/stage/detached_wall.txt
+      tar czf "$out/detached.tgz" -C /tmp/stage .
+    fi ;;
   *) echo "unknown measurement $what" >&2; exit 2 ;;
 esac

@@ -147,6 +147,9 @@ case "$what" in
       echo "still running after $(($(date -u +%s) - start)) s"
       tail -n 3 /tmp/stage/*.log
       nvidia-smi --query-gpu=utilization.gpu,memory.used --format=csv
+      # What it has measured so far, in case the machine goes back before it ends.
+      find /tmp -path '/tmp/reproduce_*' -name metrics.jsonl -print0 2>/dev/null \
+        | tar czf "$out/partial.tgz" --null -T - /tmp/stage 2>/dev/null
     else
       echo "ended; wall $(($(date -u +%s) - start)) s since the start (polled every 10 s)" \
         | tee /tmp/stage/detached_wall.txt

@@ -12,8 +12,8 @@
 #               (13 files with gpu.txt: pack them)
 #   precision -> PIPER on the easy maze at the paper's sizes in TF32, float32 and bfloat16
 #   evidence -> reproduce maze "piper hier" with an evaluation every 36k env steps
-#   detach MODE ... / await SECONDS -> run a measurement longer than one call, then follow it
 #               (EVIDENCE_VARIANTS="piper" runs only those, each group its own process)
+#   detach MODE ... / await SECONDS -> run a measurement longer than one call, then follow it
 # Usage on the device machine: bash experiments/gpu_bench.sh MODE [extra args]
 # At most 8 files come back from a call: point OUT at a staging folder and pack it
 # (tar czf "$REAL_OUT/all.tgz" -C "$OUT" .) when a call runs several modes.
@@ -133,8 +133,10 @@ case "$what" in
     # start time, and returns; `await SECONDS` then follows it from the next calls.
     mkdir -p /tmp/stage
     date -u +%s >/tmp/stage/detached_start
-    OUT=/tmp/stage SKIP_WHEELS=1 setsid nohup bash "$0" "$@" >/tmp/stage/detached.log 2>&1 \
-      </dev/null &
+    # It writes its own end time, so the wall time does not depend on when a call looks.
+    OUT=/tmp/stage SKIP_WHEELS=1 setsid nohup bash -c \
+      'bash "$0" "$@"; date -u +%s >/tmp/stage/detached_end' "$0" "$@" \
+      >/tmp/stage/detached.log 2>&1 </dev/null &
     echo $! >/tmp/stage/detached_pid
     echo "detached pid $(cat /tmp/stage/detached_pid): $*" ;;
   await)
@@ -151,7 +153,8 @@ case "$what" in
       find /tmp -path '/tmp/reproduce_*' -name metrics.jsonl -print0 2>/dev/null \
         | tar czf "$out/partial.tgz" --null -T - /tmp/stage 2>/dev/null
     else
-      echo "ended; wall $(($(date -u +%s) - start)) s since the start (polled every 10 s)" \
+      end=$(cat /tmp/stage/detached_end 2>/dev/null || date -u +%s)
+      echo "ended; wall $((end - start)) s from its start to its end" \
         | tee /tmp/stage/detached_wall.txt
       tar czf "$out/detached.tgz" -C /tmp/stage .
     fi ;;

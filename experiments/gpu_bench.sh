@@ -25,6 +25,7 @@ if [ -z "${SKIP_WHEELS:-}" ]; then  # SKIP_WHEELS=1: a machine that has mujoco a
 fi
 export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1
 out=${OUT:-/tmp/out}
+stage=/tmp/stage  # detach's OUT, where await finds it in later calls
 mkdir -p "$out"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$out/gpu.txt"
 # paper_sweep OUT LOG MEM_FRACTION [sweep options]: `piper-jax sweep` at the paper's preset,
@@ -129,34 +130,33 @@ case "$what" in
   detach)
     # A measurement longer than one call (the device tool's limit is 10 minutes a command):
     # `detach MODE ARGS...` starts `gpu_bench.sh MODE ARGS...` in its own process session
-    # (it outlives the call while the machine stays held) with OUT=/tmp/stage, records its
-    # start time, and returns; `await SECONDS` then follows it from the next calls.
-    mkdir -p /tmp/stage
-    date -u +%s >/tmp/stage/detached_start
+    # (it outlives the call while the machine stays held) with OUT=$stage, records its start
+    # and its pid, and returns; `await SECONDS` then follows it from the next calls.
+    mkdir -p "$stage"
+    date -u +%s >"$stage/detached_start"
     # It writes its own end time, so the wall time does not depend on when a call looks.
-    OUT=/tmp/stage SKIP_WHEELS=1 setsid nohup bash -c \
-      'bash "$0" "$@"; date -u +%s >/tmp/stage/detached_end' "$0" "$@" \
-      >/tmp/stage/detached.log 2>&1 </dev/null &
-    echo $! >/tmp/stage/detached_pid
-    echo "detached pid $(cat /tmp/stage/detached_pid): $*" ;;
+    OUT=$stage SKIP_WHEELS=1 setsid nohup bash -c \
+      'bash "$0" "$@"; date -u +%s >"$OUT/detached_end"' "$0" "$@" \
+      >"$stage/detached.log" 2>&1 </dev/null &
+    echo $! | tee "$stage/detached_pid" ;;
   await)
     # `await SECONDS`: wait up to SECONDS for the detached measurement, then bring back its
     # logs so far, and everything it wrote (packed, with its wall time) once it has ended.
-    limit=${1:-540}; t=0; pid=$(cat /tmp/stage/detached_pid)
+    limit=${1:-540}; t=0; pid=$(cat "$stage/detached_pid")
     while kill -0 "$pid" 2>/dev/null && [ "$t" -lt "$limit" ]; do sleep 10; t=$((t + 10)); done
-    start=$(cat /tmp/stage/detached_start)
+    start=$(cat "$stage/detached_start")
     if kill -0 "$pid" 2>/dev/null; then
       echo "still running after $(($(date -u +%s) - start)) s"
-      tail -n 3 /tmp/stage/*.log
+      tail -n 3 "$stage"/*.log
       nvidia-smi --query-gpu=utilization.gpu,memory.used --format=csv
-      # What it has measured so far, in case the machine goes back before it ends.
+      # What it has measured so far (reproduce's run folders), in case the machine goes back.
       find /tmp -path '/tmp/reproduce_*' -name metrics.jsonl -print0 2>/dev/null \
-        | tar czf "$out/partial.tgz" --null -T - /tmp/stage 2>/dev/null
+        | tar czf "$out/partial.tgz" --null -T - "$stage" 2>/dev/null
     else
-      end=$(cat /tmp/stage/detached_end 2>/dev/null || date -u +%s)
+      end=$(cat "$stage/detached_end" 2>/dev/null || date -u +%s)
       echo "ended; wall $((end - start)) s from its start to its end" \
-        | tee /tmp/stage/detached_wall.txt
-      tar czf "$out/detached.tgz" -C /tmp/stage .
+        | tee "$stage/detached_wall.txt"
+      tar czf "$out/detached.tgz" -C "$stage" .
     fi ;;
   *) echo "unknown measurement $what" >&2; exit 2 ;;
 esac

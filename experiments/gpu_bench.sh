@@ -133,6 +133,7 @@ case "$what" in
     # (it outlives the call while the machine stays held) with OUT=$stage, records its start
     # and its pid, and returns; `await SECONDS` then follows it from the next calls.
     mkdir -p "$stage"
+    rm -f "$stage/detached_end"  # an earlier detached run's, which await would read as this one's
     date -u +%s >"$stage/detached_start"
     # It writes its own end time, so the wall time does not depend on when a call looks.
     OUT=$stage SKIP_WHEELS=1 setsid nohup bash -c \

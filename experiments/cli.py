@@ -122,16 +122,30 @@ def _cmd_eval(args) -> int:
     return evaluate_run.run(args.run, args.episodes)
 
 
+def _labelled_run(arg: str) -> tuple[str | None, str]:
+    """`plot`'s run argument: `DIR`, or `LABEL=DIR` to name that folder's curve (a path that
+    exists is read as a path even if it holds `=`)."""
+    if os.path.exists(arg) or "=" not in arg:
+        return None, arg
+    label, d = arg.split("=", 1)
+    if not label:
+        raise UsageError(f"{arg!r}: an empty label (write LABEL=DIR)")
+    return label, d
+
+
 def _cmd_plot(args) -> int:
     from experiments import plots
 
-    dirs = []
-    for d in args.runs:
+    dirs, labels = [], {}
+    for arg in args.runs:
+        label, d = _labelled_run(arg)
         found = [root for root, _, files in os.walk(d) if "metrics.jsonl" in files]
         if not found:
             raise UsageError(f"{d!r} holds no run directory (no metrics.jsonl)")
         dirs.extend(sorted(found))
-    if plots.success_plot(dirs, args.out, title=args.title):
+        if label is not None:
+            labels.update(dict.fromkeys(found, label))
+    if plots.success_plot(dirs, args.out, title=args.title, labels=labels):
         print(f"wrote {args.out} from {len(dirs)} run director{'y' if len(dirs) == 1 else 'ies'}")
     return 0
 
@@ -239,7 +253,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(fn=_cmd_eval)
 
     p = sub.add_parser("plot", help="success curves of one or more runs or sweeps")
-    p.add_argument("runs", nargs="+")
+    p.add_argument(
+        "runs",
+        nargs="+",
+        help="run or sweep folders; LABEL=DIR names DIR's curve (one per variant otherwise), "
+        "so runs of one variant with different settings are drawn apart",
+    )
     p.add_argument("--out", required=True)
     p.add_argument("--title", default=None)
     p.set_defaults(fn=_cmd_plot)

@@ -62,16 +62,37 @@ def settings(run_dir: str, variant: str) -> dict:
     return out
 
 
-def pooling_conflicts(run_dirs: list[str]) -> list[str]:
-    """One line per variant whose seeds come from run folders with different settings: a plot
-    pools a variant's runs into one curve, which would hide such a difference."""
-    by_variant: dict[str, list[str]] = defaultdict(list)
+def legend_names(run_dirs: list[str], labels: dict[str, str] | None = None) -> dict:
+    """(run folder, variant) -> the curve it joins: the variant, or for a folder given a label
+    the label (with the variant after it where the folders of that label hold several)."""
+    labels = labels or {}
+    variants = {d: sorted({r["variant"] for r in read_metrics(d)}) for d in run_dirs}
+    per_label: dict[str, set] = defaultdict(set)
     for d in run_dirs:
-        for variant in sorted({r["variant"] for r in read_metrics(d)}):
-            by_variant[variant].append(d)
+        if d in labels:
+            per_label[labels[d]].update(variants[d])
+    names = {}
+    for d in run_dirs:
+        for variant in variants[d]:
+            label = labels.get(d)
+            if label is None:
+                names[d, variant] = variant
+            else:
+                names[d, variant] = label if len(per_label[label]) == 1 else f"{label}: {variant}"
+    return names
+
+
+def pooling_conflicts(run_dirs: list[str], labels: dict[str, str] | None = None) -> list[str]:
+    """One line per curve whose seeds come from run folders with different settings: a plot
+    pools a curve's runs (a variant's, or a label's) into one, which would hide such a
+    difference."""
+    by_curve: dict[str, list[tuple[str, str]]] = defaultdict(list)
+    for (d, variant), name in legend_names(run_dirs, labels).items():
+        by_curve[name].append((d, variant))
     lines = []
-    for variant, dirs in sorted(by_variant.items()):
-        found = [settings(d, variant) for d in dirs]
+    for name, members in sorted(by_curve.items()):
+        dirs = [d for d, _ in members]
+        found = [settings(d, variant) for d, variant in members]
         hp = [{k for k in s if k.startswith("hparams.")} for s in found]
         keys = {k for s in found for k in s if k != "resolved" and not k.startswith("hparams.")}
         if len({s.get("resolved") for s in found}) == 1:
@@ -85,7 +106,7 @@ def pooling_conflicts(run_dirs: list[str]) -> list[str]:
         ]
         if differ:
             lines.append(
-                f"variant {variant!r} pools {len(dirs)} run folders whose settings differ "
+                f"curve {name!r} pools {len(dirs)} run folders whose settings differ "
                 f"({', '.join(differ)}): {', '.join(dirs)}"
             )
     return lines
@@ -99,8 +120,15 @@ def _steps_label(x: float, _pos: int) -> str:
     return f"{x:g}"
 
 
-def success_plot(run_dirs: list[str], path: str, title: str | None = None) -> bool:
-    """Writes the success plot of one or more runs; False if matplotlib is missing."""
+def success_plot(
+    run_dirs: list[str],
+    path: str,
+    title: str | None = None,
+    labels: dict[str, str] | None = None,
+) -> bool:
+    """Writes the success plot of one or more runs, one curve per variant, or per label for
+    the folders `labels` names (so runs of one variant with different settings can be drawn
+    apart); False if matplotlib is missing."""
     try:
         import matplotlib
 
@@ -110,9 +138,13 @@ def success_plot(run_dirs: list[str], path: str, title: str | None = None) -> bo
     except ImportError:
         print("matplotlib is not installed (pip install 'piper-jax[plot]'): no plot written")
         return False
-    for line in pooling_conflicts(run_dirs):
-        print(f"piper-jax: warning: {line}; plot them apart to compare them", file=sys.stderr)
-    rows = [r for d in run_dirs for r in read_metrics(d)]
+    for line in pooling_conflicts(run_dirs, labels):
+        print(
+            f"piper-jax: warning: {line}; plot them apart or label them (LABEL=DIR) to compare",
+            file=sys.stderr,
+        )
+    names = legend_names(run_dirs, labels)
+    rows = [{**r, "variant": names[d, r["variant"]]} for d in run_dirs for r in read_metrics(d)]
     fig, ax = plt.subplots(figsize=(5.5, 3.5))
     for variant, (steps, mean, std) in sorted(curves(rows).items()):
         ax.plot(steps, mean, label=variant)

@@ -109,3 +109,30 @@ def test_plot_warns_when_it_pools_runs_of_different_settings(tmp_path, capsys):
     )
     lines = plots.pooling_conflicts([a, b])
     assert len(lines) == 1 and "hparams.pref_relabel_prob" in lines[0]
+
+
+def test_plot_labels_draw_runs_of_one_variant_apart(tmp_path, capsys):
+    """`LABEL=DIR` names a folder's curve, so two settings of one variant are two curves and
+    no pooling warning; a label over several variants keeps them apart by name."""
+    from experiments import plots
+    from experiments.cli import main
+
+    a, b, c = (str(tmp_path / n) for n in "abc")
+    _fake_run(a, "push", "piper", [0.5, 0.25])
+    _fake_run(b, "push", "piper", [1.0])
+    _edit_record(b, hparam_changes={"pref_relabel_prob": 0.8})
+    assert plots.pooling_conflicts([a, b]) != []
+    labels = {b: "piper 0.8"}
+    assert plots.pooling_conflicts([a, b], labels) == []
+    names = plots.legend_names([a, b], labels)
+    assert names == {(a, "piper"): "piper", (b, "piper"): "piper 0.8"}
+    _fake_run(c, "push", "hier", [0.0])
+    with open(os.path.join(c, "metrics.jsonl"), "a") as f:  # a second variant in folder c
+        f.write(json.dumps({"env_steps": 2000, "seed": 0, "variant": "flat", "success": 0.5}))
+    names = plots.legend_names([a, c], {c: "old"})
+    assert names[c, "hier"] == "old: hier" and names[c, "flat"] == "old: flat"
+    png = str(tmp_path / "s.png")
+    assert main(["plot", a, f"piper 0.8={b}", "--out", png]) == 0 and os.path.isfile(png)
+    assert "warning" not in capsys.readouterr().err
+    assert main(["plot", f"={b}", "--out", png]) == 2  # an empty label: a usage error
+    assert "empty label" in capsys.readouterr().err

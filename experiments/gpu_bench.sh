@@ -14,6 +14,8 @@
 #   evidence -> reproduce maze "piper hier" with an evaluation every 36k env steps
 #               (EVIDENCE_VARIANTS="piper" runs only those, each group its own process)
 #   detach MODE ... / await SECONDS -> run a measurement longer than one call, then follow it
+#   series 'STEP' ... -> shell command lines in turn ($GPU_BENCH names this script), e.g.
+#               several modes in one detached run: detach series 'A & B; wait' 'C'
 # Usage on the device machine: bash experiments/gpu_bench.sh MODE [extra args]
 # At most 8 files come back from a call: point OUT at a staging folder and pack it
 # (tar czf "$REAL_OUT/all.tgz" -C "$OUT" .) when a call runs several modes.
@@ -58,8 +60,9 @@ case "$what" in
     # tasks share a call, and GROUPS_<TASK> (e.g. GROUPS_MAZE=piper) its groups instead of GROUP.
     tasks=$1; groups=$2; shift 2
     task_groups() { local v=GROUPS_${1^^}; echo "${!v:-$groups}"; }
-    # Memory: 0.9 of the card split by variants over every task, so a group of four vmapped
-    # variants gets four shares (its buffers are four times one variant's).
+    # Memory: 0.9 of the card (REPRODUCE_MEM, less when another mode shares the card) split by
+    # variants over every task, so a group of four vmapped variants gets four shares (its
+    # buffers are four times one variant's).
     nvar=0
     for task in $tasks; do
       nvar=$((nvar + $(task_groups "$task" | tr ' ,' '\n\n' | grep -c .)))
@@ -69,7 +72,7 @@ case "$what" in
       every_var=EVAL_EVERY_${task^^}
       every=${!every_var:+--eval-every ${!every_var}}
       for g in $(task_groups "$task"); do
-        share=$(python3 -c "print(round(0.9 * len('$g'.split(',')) / $nvar, 3))")
+        share=$(python3 -c "print(round(${REPRODUCE_MEM:-0.9} * len('$g'.split(',')) / $nvar, 3))")
         paper_sweep "/tmp/reproduce_${task}_${g//,/_}" "$out/reproduce_${task}_${g//,/_}.log" \
           "$share" --tasks "$task" --variants ${g//,/ } --num-envs 32 $every "$@" &
       done
@@ -112,13 +115,14 @@ case "$what" in
     # (open layout, goals within 3 cells) with the paper's networks, batches and updates, seeds
     # 0-2, 16 envs per seed, PRECISION_STEPS env steps, three processes side by side: default
     # (TF32 on Hopper), float32-highest, bfloat16 compute. Brings back each run's metrics and
-    # log (7 files with gpu.txt); extra arguments go to every process.
+    # log (7 files with gpu.txt); extra arguments go to every process. PRECISION_MEM: each
+    # process's share of the card's memory (0.3; less when another mode shares the card).
     for p in default highest bf16; do
       s=matmul_precision=$p
       [ "$p" = bf16 ] && s=compute_dtype=bfloat16
       (
         REPRODUCE_TIMEOUT=${PRECISION_TIMEOUT:-420} paper_sweep "/tmp/precision_$p" \
-          "$out/precision_$p.log" 0.3 --tasks maze --variants "${PRECISION_VARIANT:-piper}" \
+          "$out/precision_$p.log" "${PRECISION_MEM:-0.3}" --tasks maze --variants "${PRECISION_VARIANT:-piper}" \
           --seeds 0 1 2 --num-envs 16 --total-steps "${PRECISION_STEPS:-306000}" \
           --eval-every 18000 --overwrite --set "$s" \
           --set 'env_overrides=(("layout","open"),("goal_radius_cells",3))' "$@"
@@ -127,6 +131,16 @@ case "$what" in
     done
     wait
     ;;
+  series)
+    # `series 'STEP' ...`: each STEP a shell command line, run in turn (eval'd, so a step may
+    # set variables and run modes side by side: 'A=1 $GPU_BENCH precision & $GPU_BENCH
+    # reproduce ...; wait'). What one mode would write to OUT, every step writes there.
+    export GPU_BENCH="bash $0" SKIP_WHEELS=1
+    for step in "$@"; do
+      echo "== $(date -u +%T) $step"
+      eval "$step"
+    done
+    echo "== $(date -u +%T) series done" ;;
   detach)
     # A measurement longer than one call (the device tool's limit is 10 minutes a command):
     # `detach MODE ARGS...` starts `gpu_bench.sh MODE ARGS...` in its own process session
@@ -151,7 +165,7 @@ case "$what" in
       tail -n 3 "$stage"/*.log
       nvidia-smi --query-gpu=utilization.gpu,memory.used --format=csv
       # What it has measured so far (reproduce's run folders), in case the machine goes back.
-      find /tmp -path '/tmp/reproduce_*' -name metrics.jsonl -print0 2>/dev/null \
+      find /tmp \( -path '/tmp/reproduce_*' -o -path '/tmp/precision_*' \) -name metrics.jsonl -print0 2>/dev/null \
         | tar czf "$out/partial.tgz" --null -T - "$stage" 2>/dev/null
     else
       end=$(cat "$stage/detached_end" 2>/dev/null || date -u +%s)

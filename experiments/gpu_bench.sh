@@ -164,7 +164,8 @@ case "$what" in
       echo "still running after $(($(date -u +%s) - start)) s"
       tail -n 3 "$stage"/*.log
       nvidia-smi --query-gpu=utilization.gpu,memory.used --format=csv
-      # What it has measured so far (reproduce's run folders), in case the machine goes back.
+      # What it has measured so far (reproduce's and precision's run folders), in case the
+      # machine goes back.
       find /tmp \( -path '/tmp/reproduce_*' -o -path '/tmp/precision_*' \) -name metrics.jsonl -print0 2>/dev/null \
         | tar czf "$out/partial.tgz" --null -T - "$stage" 2>/dev/null
     else

@@ -122,7 +122,8 @@ case "$what" in
       [ "$p" = bf16 ] && s=compute_dtype=bfloat16
       (
         REPRODUCE_TIMEOUT=${PRECISION_TIMEOUT:-420} paper_sweep "/tmp/precision_$p" \
-          "$out/precision_$p.log" "${PRECISION_MEM:-0.3}" --tasks maze --variants "${PRECISION_VARIANT:-piper}" \
+          "$out/precision_$p.log" "${PRECISION_MEM:-0.3}" --tasks maze \
+          --variants "${PRECISION_VARIANT:-piper}" \
           --seeds 0 1 2 --num-envs 16 --total-steps "${PRECISION_STEPS:-306000}" \
           --eval-every 18000 --overwrite --set "$s" \
           --set 'env_overrides=(("layout","open"),("goal_radius_cells",3))' "$@"
@@ -166,7 +167,8 @@ case "$what" in
       nvidia-smi --query-gpu=utilization.gpu,memory.used --format=csv
       # What it has measured so far (reproduce's and precision's run folders), in case the
       # machine goes back.
-      find /tmp \( -path '/tmp/reproduce_*' -o -path '/tmp/precision_*' \) -name metrics.jsonl -print0 2>/dev/null \
+      find /tmp \( -path '/tmp/reproduce_*' -o -path '/tmp/precision_*' \) \
+        -name metrics.jsonl -print0 2>/dev/null \
         | tar czf "$out/partial.tgz" --null -T - "$stage" 2>/dev/null
     else
       end=$(cat "$stage/detached_end" 2>/dev/null || date -u +%s)

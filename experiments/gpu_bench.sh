@@ -117,7 +117,8 @@ case "$what" in
     # (TF32 on Hopper), float32-highest, bfloat16 compute. Brings back each run's metrics and
     # log (7 files with gpu.txt); extra arguments go to every process. PRECISION_MEM: each
     # process's share of the card's memory (0.3; less when another mode shares the card).
-    for p in default highest bf16; do
+    # PRECISION_SETTINGS: a subset of the three, e.g. "highest" to finish one alone.
+    for p in ${PRECISION_SETTINGS:-default highest bf16}; do
       s=matmul_precision=$p
       [ "$p" = bf16 ] && s=compute_dtype=bfloat16
       (

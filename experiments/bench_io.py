@@ -43,6 +43,17 @@ def peak_memory_bytes() -> int | None:
     return None if not stats else stats.get("peak_bytes_in_use")
 
 
+def xla_flops(compiled) -> float | None:
+    """XLA's FLOP count of a compiled program, or None where the backend gives none. Loops
+    are not counted reliably, so count one un-scanned call and multiply."""
+    try:
+        cost = compiled.cost_analysis()
+        cost = cost[0] if isinstance(cost, list) else cost
+        return float(cost.get("flops", 0.0)) or None
+    except Exception:  # some backends and versions raise instead of returning nothing
+        return None
+
+
 def seed_batch(cfg: pj.TrainConfig, seeds: int) -> tuple[jax.Array, pj.HParams]:
     """Keys and stacked default hparams for `seeds` vmapped copies of `cfg`'s run."""
     hp = pj.stack_hparams([pj.default_hparams(cfg.task, cfg.variant, cfg)] * seeds)

@@ -14,6 +14,10 @@ after a warm-up, on a state whose buffers have been filled by a few real trainin
 - physics (reported apart, it is part of the rollout): the same env steps with a fixed action
   and no policies, to split the rollout between simulation and the policies' forward passes.
 
+`--flops` adds XLA's FLOP count of one call of the SAC gradient step (both levels) and of the
+reward-model update, each compiled on its own for one seed (the cost analysis does not count
+loops reliably), and the FLOP/s the timed stages achieve with them.
+
     python -m experiments.bench_stages --task maze --variant piper --seeds 1 8 --preset quick
 
 `--rollout-only` times just the rollout and its physics (no updates are compiled, so a row at the
@@ -45,6 +49,7 @@ def bench(
     preset: str,
     rollout_only: bool = False,
     env_set: dict | None = None,
+    flops: bool = False,
     **changes,
 ) -> dict:
     """One row; `env_set` overrides env settings on top of the preset's own (the quick maze's
@@ -122,13 +127,35 @@ def bench(
     if parts.reward_step is not None:
         times["reward"] = bench_io.best_time(scan_of(parts.reward_step, parts.reward_steps), state)
     parts_sum = sum(v for k, v in times.items() if k != "step")
+    counted = stage_flops(parts, state) if flops else {}
+    for name, c in counted.get("flops", {}).items():
+        if c["flops_per_call"]:  # every seed runs `calls` of them in the stage's time
+            work = c["flops_per_call"] * c["calls_per_step_per_seed"] * seeds
+            c["achieved_flops_per_s"] = work / times[name]
     return {
         **head,
+        **counted,
         "seconds": {k: round(v, 5) for k, v in times.items()},
         "share_of_parts": {k: round(v / parts_sum, 3) for k, v in times.items() if k != "step"},
         "step_vs_sum_of_parts": round(times["step"] / parts_sum, 3),
         **split,
     }
+
+
+def stage_flops(parts, state) -> dict:
+    """XLA's FLOPs per call of `grad_step` and `reward_step` for seed 0's slice of `state`."""
+    one = jax.tree.map(lambda x: x[0], state)
+    key = jax.random.PRNGKey(0)
+    steps = {"sac": (parts.grad_step, parts.grad_steps)}
+    if parts.reward_step is not None:
+        steps["reward"] = (parts.reward_step, parts.reward_steps)
+    out = {}
+    for name, (fn, count) in steps.items():
+        out[name] = {
+            "flops_per_call": bench_io.xla_flops(jax.jit(fn).lower(one, key).compile()),
+            "calls_per_step_per_seed": count,
+        }
+    return {"flops": out}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -146,6 +173,9 @@ def main(argv: list[str] | None = None) -> int:
         metavar="KEY=VALUE",
         help="env config override, e.g. solver_iterations=1 (repeatable)",
     )
+    parser.add_argument(
+        "--flops", action="store_true", help="count FLOPs of the SAC and reward-model steps"
+    )
     parser.add_argument("--out", default=None)
     args = parser.parse_args(argv)
     changes = {"num_envs": args.num_envs} if args.num_envs else {}
@@ -153,7 +183,14 @@ def main(argv: list[str] | None = None) -> int:
     results = bench_io.Results(args.out)
     for seeds in args.seeds:
         row = bench(
-            args.task, args.variant, seeds, args.preset, args.rollout_only, env_set, **changes
+            args.task,
+            args.variant,
+            seeds,
+            args.preset,
+            args.rollout_only,
+            env_set,
+            args.flops,
+            **changes,
         )
         results.add(row)
     return 0

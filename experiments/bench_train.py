@@ -32,15 +32,6 @@ def _timed(fn, *args, repeats: int = 3) -> tuple[float, float, object]:
     return compile_s, bench_io.best_time(compiled, *args, repeats=repeats), compiled
 
 
-def _flops(compiled) -> float | None:
-    try:
-        cost = compiled.cost_analysis()
-        cost = cost[0] if isinstance(cost, list) else cost
-        return float(cost.get("flops", 0.0)) or None
-    except Exception:
-        return None
-
-
 def matmul_rate(dtype, n: int = 8192) -> float:
     """Measured FLOP/s of an n^3 matrix product in `dtype`."""
     a = jax.random.normal(jax.random.PRNGKey(0), (n, n), dtype)
@@ -121,7 +112,7 @@ def _single_update_flops(spec: sac.SACSpec, hp, batch: int) -> float | None:
     )
     fn = lambda s, t, k: sac.update(spec, s, t, k, hp, jnp.float32(0.0))
     key = jax.ShapeDtypeStruct((2,), jnp.uint32)
-    return _flops(jax.jit(fn).lower(state, tr, key).compile())
+    return bench_io.xla_flops(jax.jit(fn).lower(state, tr, key).compile())
 
 
 def bench_training(

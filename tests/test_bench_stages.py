@@ -1,9 +1,12 @@
-"""The rollout-only stages row: its fields and its env settings, on a toy config."""
+"""The rollout-only stages row: its fields and its env settings, on a toy config; the FLOP
+counter's known answer."""
 
+import jax
+import jax.numpy as jnp
 from toy import TINY
 
 import piper_jax as pj
-from experiments import bench_stages
+from experiments import bench_io, bench_stages
 
 
 def test_rollout_only_row_splits_the_rollout():
@@ -32,3 +35,11 @@ def test_env_settings_go_on_top_of_the_presets():
     assert dict(cfg.env_overrides)["solver_iterations"] == 4
     assert dict(cfg.env_overrides)["layout"] == "fixed"  # named: replaces the preset's "open"
     assert "goal_radius_cells" in dict(cfg.env_overrides)  # not named: the preset's stays
+
+
+def test_xla_flops_counts_a_matrix_product():
+    """A known answer: an (m, k) x (k, n) product is 2 m k n FLOPs."""
+    a = jax.ShapeDtypeStruct((32, 48), jnp.float32)
+    b = jax.ShapeDtypeStruct((48, 16), jnp.float32)
+    compiled = jax.jit(jnp.dot).lower(a, b).compile()
+    assert bench_io.xla_flops(compiled) == 2 * 32 * 48 * 16

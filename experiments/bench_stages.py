@@ -127,11 +127,7 @@ def bench(
     if parts.reward_step is not None:
         times["reward"] = bench_io.best_time(scan_of(parts.reward_step, parts.reward_steps), state)
     parts_sum = sum(v for k, v in times.items() if k != "step")
-    counted = stage_flops(parts, state) if flops else {}
-    for name, c in counted.get("flops", {}).items():
-        if c["flops_per_call"]:  # every seed runs `calls` of them in the stage's time
-            work = c["flops_per_call"] * c["calls_per_step_per_seed"] * seeds
-            c["achieved_flops_per_s"] = work / times[name]
+    counted = {"flops": stage_flops(parts, state, times, seeds)} if flops else {}
     return {
         **head,
         **counted,
@@ -142,8 +138,9 @@ def bench(
     }
 
 
-def stage_flops(parts, state) -> dict:
-    """XLA's FLOPs per call of `grad_step` and `reward_step` for seed 0's slice of `state`."""
+def stage_flops(parts, state, times: dict, seeds: int) -> dict:
+    """XLA's FLOPs per call of `grad_step` and `reward_step` for seed 0's slice of `state`, and
+    the FLOP/s their timed stages (`times`, `seeds` seeds each running `count` calls) achieve."""
     one = jax.tree.map(lambda x: x[0], state)
     key = jax.random.PRNGKey(0)
     steps = {"sac": (parts.grad_step, parts.grad_steps)}
@@ -151,11 +148,11 @@ def stage_flops(parts, state) -> dict:
         steps["reward"] = (parts.reward_step, parts.reward_steps)
     out = {}
     for name, (fn, count) in steps.items():
-        out[name] = {
-            "flops_per_call": bench_io.xla_flops(jax.jit(fn).lower(one, key).compile()),
-            "calls_per_step_per_seed": count,
-        }
-    return {"flops": out}
+        flops = bench_io.xla_flops(jax.jit(fn).lower(one, key).compile())
+        out[name] = {"flops_per_call": flops, "calls_per_step_per_seed": count}
+        if flops:
+            out[name]["achieved_flops_per_s"] = flops * count * seeds / times[name]
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -189,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
             args.preset,
             args.rollout_only,
             env_set,
-            args.flops,
+            flops=args.flops,
             **changes,
         )
         results.add(row)

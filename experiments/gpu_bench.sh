@@ -17,6 +17,9 @@
 #   series 'STEP' ... -> shell command lines in turn ($GPU_BENCH names this script), e.g.
 #               several modes in one detached run: detach series 'A & B; wait' 'C'
 # Usage on the device machine: bash experiments/gpu_bench.sh MODE [extra args]
+# Carry .whl (../shared/tools/device_wheels.sh) without the viewer's wheels (mujoco_studio*,
+# pyopengl, glfw): nothing here imports them, and with the results folder they would pass the
+# 64 MiB a call may carry.
 # At most 8 files come back from a call: point OUT at a staging folder and pack it
 # (tar czf "$REAL_OUT/all.tgz" -C "$OUT" .) when a call runs several modes.
 set -uo pipefail

@@ -118,16 +118,15 @@ def bench(
     }
     if rollout_only:
         return {**head, "bench": "rollout", **split}
+    updates = update_stages(parts)
     times = {
         "rollout": rollout_s,
         "insert": bench_io.best_time(jax.jit(jax.vmap(parts.insert)), state, episodes(state)),
-        "sac": bench_io.best_time(scan_of(parts.grad_step, parts.grad_steps), state),
+        **{name: bench_io.best_time(scan_of(fn, n), state) for name, (fn, n) in updates.items()},
         "step": bench_io.best_time(step, state),
     }
-    if parts.reward_step is not None:
-        times["reward"] = bench_io.best_time(scan_of(parts.reward_step, parts.reward_steps), state)
     parts_sum = sum(v for k, v in times.items() if k != "step")
-    counted = {"flops": stage_flops(parts, state, times, seeds)} if flops else {}
+    counted = {"flops": stage_flops(updates, state, times, seeds)} if flops else {}
     return {
         **head,
         **counted,
@@ -138,16 +137,22 @@ def bench(
     }
 
 
-def stage_flops(parts, state, times: dict, seeds: int) -> dict:
-    """XLA's FLOPs per call of `grad_step` and `reward_step` for seed 0's slice of `state`, and
-    the FLOP/s their timed stages (`times`, `seeds` seeds each running `count` calls) achieve."""
+def update_stages(parts) -> dict:
+    """The update stages of a training step: name -> (one call's function, calls per step)."""
+    stages = {"sac": (parts.grad_step, parts.grad_steps)}
+    if parts.reward_step is not None:
+        stages["reward"] = (parts.reward_step, parts.reward_steps)
+    return stages
+
+
+def stage_flops(updates: dict, state, times: dict, seeds: int) -> dict:
+    """XLA's FLOPs per call of each of `updates` (`update_stages`) for seed 0's slice of
+    `state`, and the FLOP/s their timed stages (`times`, `seeds` seeds each running `count`
+    calls) achieve."""
     one = jax.tree.map(lambda x: x[0], state)
     key = jax.random.PRNGKey(0)
-    steps = {"sac": (parts.grad_step, parts.grad_steps)}
-    if parts.reward_step is not None:
-        steps["reward"] = (parts.reward_step, parts.reward_steps)
     out = {}
-    for name, (fn, count) in steps.items():
+    for name, (fn, count) in updates.items():
         flops = bench_io.xla_flops(jax.jit(fn).lower(one, key).compile())
         out[name] = {"flops_per_call": flops, "calls_per_step_per_seed": count}
         if flops:

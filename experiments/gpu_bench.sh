@@ -108,9 +108,10 @@ case "$what" in
     one clip --num-envs 32 --set demo_action_clip=0.999 "$@" &
     one demo_norm --num-envs 32 --set demo_in_normalizer=True "$@" &
     one tanh_std --num-envs 32 --set log_std_bound=tanh "$@" &
-    # polyak_every=episode is answered (RESULTS.md, 2026-12-14: 6 of 10 hierarchical runs
-    # collapsed with it); COLLAPSE_POLYAK=1 runs it again beside the others.
-    [ -n "${COLLAPSE_POLYAK:-}" ] && one polyak_episode --num-envs 32 --set polyak_every=episode "$@" &
+    # as_is runs the default target pace, one update per episode since 2026-12-22 (RESULTS.md:
+    # 6 of 10 hierarchical pick-and-place runs collapsed with it on 2026-12-14, 2 of 10 with
+    # one per training step); COLLAPSE_POLYAK=1 runs the old pace beside the others.
+    [ -n "${COLLAPSE_POLYAK:-}" ] && one polyak_step --num-envs 32 --set polyak_every=step "$@" &
     wait
     ;;
   precision)

@@ -6,10 +6,11 @@ coefficient, polyak, relabel probabilities, the value-regulariser weight) live i
 pytree of scalars: vmapping `train` over a batch of `HParams` runs a sweep as one compile.
 
 Target networks follow the released code's convention: `polyak = 0.8` means
-`target <- 0.8 * target + 0.2 * online` (the paper's "tau 0.8"), applied once per training step
-after its gradient steps (`polyak_every="step"`), after every `updates_per_episode` gradient
-steps (`polyak_every="episode"`: the release's one update per collected episode, whatever
-`num_envs`), or after every gradient step (`polyak_every="grad"`, the form of Algorithm 1).
+`target <- 0.8 * target + 0.2 * online` (the paper's "tau 0.8"), applied after every
+`updates_per_episode` gradient steps (`polyak_every="episode"`, the default: the release's one
+update per collected episode, whatever `num_envs`), once per training step after all its
+gradient steps (`polyak_every="step"`, the quick preset's), or after every gradient step
+(`polyak_every="grad"`, the form of Algorithm 1).
 """
 
 from __future__ import annotations
@@ -88,7 +89,10 @@ class TrainConfig:
     # Critic targets are clipped to the return range the level's reward implies; a learned reward
     # is only defined up to a shift (Bradley-Terry), so its range can be widened by this factor.
     learned_q_clip_scale: float = 1.0
-    polyak_every: str = "step"  # "step", "episode" (the release's ratio) or "grad" (Algorithm 1)
+    # "episode" (the release's ratio), "step" or "grad" (Algorithm 1). "step" at 32 envs per seed
+    # moved the targets once per 320 gradient steps and kept FLAT at 0.00 on the kitchen at the
+    # paper's size; "episode" solves it (0.99, RESULTS.md, 2026-12-22).
+    polyak_every: str = "episode"
     norm_eps: float = 0.01
     norm_clip: float = 5.0
     obs_clip: float = 200.0
@@ -355,6 +359,10 @@ def quick_config(task: str = "maze", variant: str = "piper", **changes: Any) -> 
         "total_env_steps": 150_000,
         "steps_per_chunk": 10,
         "eval_episodes": 16,
+        # At 2 envs per seed "step" is one target update per 8 gradient steps, near the
+        # release's 10; "episode" (one per 4) lowered the easy maze's success (RESULTS.md,
+        # 2026-12-13: HIER 0.77 -> 0.35, PIPER 0.63 -> 0.53 over 100k-153k).
+        "polyak_every": "step",
     }
     quick.update(changes)
     return base.with_overrides(**quick)

@@ -377,12 +377,21 @@ def test_numerics_options_reach_the_products():
         pj.make_train(tiny("maze", "hier", compute_dtype="float16"))
 
 
-# "step" (the default) runs here; the other two modes, a compile each, with -m slow
+def test_paper_preset_paces_targets_as_the_release_and_quick_per_step():
+    # The paper preset's targets move once per episode collected, whatever num_envs (the
+    # release's ratio); the quick preset keeps one update per training step (RESULTS.md).
+    assert pj.task_config("kitchen", "flat", num_envs=32).polyak_every == "episode"
+    assert pj.quick_config("maze", "piper").polyak_every == "step"
+    with pytest.raises(ValueError, match="polyak_every"):
+        pj.task_config("maze", "piper", polyak_every="often").validate()
+
+
+# "episode" (the default) runs here; the other two modes, a compile each, with -m slow
 @pytest.mark.parametrize(
     "mode",
     [
-        "step",
-        pytest.param("episode", marks=pytest.mark.slow),
+        "episode",
+        pytest.param("step", marks=pytest.mark.slow),
         pytest.param("grad", marks=pytest.mark.slow),
     ],
 )

@@ -14,6 +14,7 @@
 #   evidence -> reproduce maze "piper hier" with an evaluation every 36k env steps
 #               (EVIDENCE_VARIANTS="piper" runs only those, each group its own process)
 #   detach MODE ... / await SECONDS -> run a measurement longer than one call, then follow it
+#   pack NAME DIR... -> the small files of DIRs (no checkpoints) as OUT/NAME.tgz
 #   series 'STEP' ... -> shell command lines in turn ($GPU_BENCH names this script), e.g.
 #               several modes in one detached run: detach series 'A & B; wait' 'C'
 # Usage on the device machine: bash experiments/gpu_bench.sh MODE [extra args]
@@ -181,5 +182,13 @@ case "$what" in
         | tee "$stage/detached_wall.txt"
       tar czf "$out/detached.tgz" -C "$stage" .
     fi ;;
+  pack)
+    # `pack NAME DIR...`: the small files of DIRs (metrics, configs, summaries, logs, plots) as
+    # OUT/NAME.tgz; whole run folders hold checkpoints and pass the size a call brings back.
+    name=$1; shift
+    find "$@" -type f \( -name '*.json' -o -name '*.jsonl' -o -name '*.md' -o -name '*.log' \
+      -o -name '*.txt' -o -name '*.png' \) -size -4M -print0 \
+      | tar czf "$out/$name.tgz" --null -T -
+    ls -l "$out/$name.tgz" ;;
   *) echo "unknown measurement $what" >&2; exit 2 ;;
 esac

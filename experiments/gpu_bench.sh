@@ -34,6 +34,12 @@ out=${OUT:-/tmp/out}
 stage=/tmp/stage  # detach's OUT, where await finds it in later calls
 mkdir -p "$out"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$out/gpu.txt"
+# small_files DIR...: the small files under DIRs (metrics, configs, summaries, logs, plots; no
+# checkpoints), NUL-separated for `tar --null -T -`: what await and pack bring back.
+small_files() {
+  find "$@" -type f \( -name '*.json' -o -name '*.jsonl' -o -name '*.md' -o -name '*.log' \
+    -o -name '*.txt' -o -name '*.png' \) -size -4M -print0 2>/dev/null
+}
 # paper_sweep OUT LOG MEM_FRACTION [sweep options]: `piper-jax sweep` at the paper's preset,
 # seeds 0-4, 50 evaluation episodes, no checkpoints (a bare machine each call): what reproduce
 # and collapse run per process.
@@ -173,8 +179,7 @@ case "$what" in
       nvidia-smi --query-gpu=utilization.gpu,memory.used --format=csv
       # What it has measured so far (reproduce's and precision's run folders), in case the
       # machine goes back.
-      find /tmp \( -path '/tmp/reproduce_*' -o -path '/tmp/precision_*' \) \
-        -name metrics.jsonl -print0 2>/dev/null \
+      small_files /tmp/reproduce_* /tmp/precision_* \
         | tar czf "$out/partial.tgz" --null -T - "$stage" 2>/dev/null
     else
       end=$(cat "$stage/detached_end" 2>/dev/null || date -u +%s)
@@ -186,9 +191,7 @@ case "$what" in
     # `pack NAME DIR...`: the small files of DIRs (metrics, configs, summaries, logs, plots) as
     # OUT/NAME.tgz; whole run folders hold checkpoints and pass the size a call brings back.
     name=$1; shift
-    find "$@" -type f \( -name '*.json' -o -name '*.jsonl' -o -name '*.md' -o -name '*.log' \
-      -o -name '*.txt' -o -name '*.png' \) -size -4M -print0 \
-      | tar czf "$out/$name.tgz" --null -T -
+    small_files "$@" | tar czf "$out/$name.tgz" --null -T -
     ls -l "$out/$name.tgz" ;;
   *) echo "unknown measurement $what" >&2; exit 2 ;;
 esac

@@ -9,8 +9,10 @@ Target networks follow the released code's convention: `polyak = 0.8` means
 `target <- 0.8 * target + 0.2 * online` (the paper's "tau 0.8"), applied after every
 `updates_per_episode` gradient steps (`polyak_every="episode"`, the default: the release's one
 update per collected episode, whatever `num_envs`), once per training step after all its
-gradient steps (`polyak_every="step"`, the quick preset's), or after every gradient step
-(`polyak_every="grad"`, the form of Algorithm 1).
+gradient steps (`polyak_every="step"`, the quick preset's), after every gradient step
+(`polyak_every="grad"`, the form of Algorithm 1), or after every N gradient steps
+(`polyak_every=N`: "step" at 32 envs is 320, whatever `num_envs`). `high_polyak_every` paces
+the high level's targets (its critic's and the reward model's) apart from the low level's.
 """
 
 from __future__ import annotations
@@ -92,7 +94,12 @@ class TrainConfig:
     # "episode" (the release's ratio), "step" or "grad" (Algorithm 1). "step" at 32 envs per seed
     # moved the targets once per 320 gradient steps and kept FLAT at 0.00 on the kitchen at the
     # paper's size; "episode" solves it (0.99, RESULTS.md, 2026-12-22).
-    polyak_every: str = "episode"
+    # An int N: one update per N gradient steps (N must divide a training step's gradient steps).
+    polyak_every: str | int = "episode"
+    # The high level's critic target and the reward model's target at their own pace (the same
+    # values as polyak_every); None: polyak_every's. The maze's hierarchies learn with slow
+    # targets ("step" at 32 envs: 0.63 PIPER, 0.52 HIER) and not with "episode" (0.16, 0.06).
+    high_polyak_every: str | int | None = None
     norm_eps: float = 0.01
     norm_clip: float = 5.0
     obs_clip: float = 200.0
@@ -163,6 +170,31 @@ class TrainConfig:
         """PEBBLE-Dense: an ensemble reward model from scripted-teacher preferences."""
         return self.variant == "pebble_dense"
 
+    def _check_pace(self, name: str, pace: str | int | None) -> None:
+        """A target pace names a mode or a whole number of gradient steps that divides each
+        training step's gradient steps (the critics' and the reward model's)."""
+        if pace is None and name == "high_polyak_every":
+            return
+        if isinstance(pace, str):
+            if pace not in ("step", "episode", "grad"):
+                raise ValueError(
+                    f"{name}: expected 'step', 'episode', 'grad' or a number of gradient steps, "
+                    f"got {pace!r}"
+                )
+            return
+        if isinstance(pace, bool) or not isinstance(pace, int) or pace < 1:
+            raise ValueError(f"{name}: expected a mode or a positive int, got {pace!r}")
+        checks = [("gradient", self.updates_per_episode)]
+        if self.learns_reward:
+            checks.append(("reward-model", self.reward_updates_per_episode))
+        for what, per_episode in checks:
+            steps = per_episode * self.num_envs
+            if steps and steps % pace:
+                raise ValueError(
+                    f"{name}={pace} does not divide the {steps} {what} steps of a training step "
+                    f"({per_episode} per episode x {self.num_envs} envs)"
+                )
+
     def validate(self) -> None:
         """Raises ValueError naming the offending field; called before anything compiles."""
         import envs_mjx
@@ -223,10 +255,8 @@ class TrainConfig:
             raise ValueError(
                 f"log_std_bound: expected 'clip' or 'tanh', got {self.log_std_bound!r}"
             )
-        if self.polyak_every not in ("step", "episode", "grad"):
-            raise ValueError(
-                f"polyak_every: expected 'step', 'episode' or 'grad', got {self.polyak_every!r}"
-            )
+        for name in ("polyak_every", "high_polyak_every"):
+            self._check_pace(name, getattr(self, name))
         if not 0.0 < self.gamma < 1.0:
             raise ValueError(f"gamma: expected a value in (0, 1), got {self.gamma!r}")
         if self.buffer_episodes and self.buffer_episodes < self.num_envs:

@@ -52,6 +52,11 @@ class TrainState:
     hparams: HParams
 
 
+def _gated(polyak: jax.Array, on: jax.Array | bool) -> jax.Array:
+    """`polyak` where `on`, else 1 (a target update that keeps the target)."""
+    return polyak if on is True else jnp.where(on, polyak, 1.0)
+
+
 @dataclasses.dataclass(frozen=True)
 class TrainerParts:
     """The pieces one training step is made of, for drivers other than the fused scan (the
@@ -474,16 +479,24 @@ def make_train(config: TrainConfig) -> Trainer:
         state = state.replace(reward=reward)
         return state, {f"reward/{m}": v for m, v in metrics.items()}
 
-    def _reward_polyak(state: TrainState) -> TrainState:
+    def _reward_polyak(state: TrainState, on: jax.Array | bool = True) -> TrainState:
         """The reward model's target update (same convention as the critics')."""
-        reward = preferences.polyak_update(state.reward, state.hparams.reward_polyak)
-        return state.replace(reward=reward)
+        p = _gated(state.hparams.reward_polyak, on)
+        return state.replace(reward=preferences.polyak_update(state.reward, p))
 
     def _polyak(state: TrainState) -> TrainState:
-        p = state.hparams.polyak
-        low = sac.polyak_update(state.low, p) if learns_low else state.low
-        high = sac.polyak_update(state.high, p) if high_spec is not None else None
-        return state.replace(low=low, high=high)
+        return _high_polyak(_low_polyak(state))
+
+    def _low_polyak(state: TrainState, on: jax.Array | bool = True) -> TrainState:
+        """The low level's target update; `on` False (traced) leaves the targets as they are."""
+        if not learns_low:
+            return state
+        return state.replace(low=sac.polyak_update(state.low, _gated(state.hparams.polyak, on)))
+
+    def _high_polyak(state: TrainState, on: jax.Array | bool = True) -> TrainState:
+        if high_spec is None:
+            return state
+        return state.replace(high=sac.polyak_update(state.high, _gated(state.hparams.polyak, on)))
 
     def insert(state: TrainState, ep: hierarchy.Episode) -> TrainState:
         """Normaliser statistics and buffers updated with a batch of episodes `[num_envs]`."""
@@ -497,19 +510,43 @@ def make_train(config: TrainConfig) -> Trainer:
             )
         return state
 
-    def _updates(step_fn, polyak_fn, state: TrainState, key: jax.Array, steps: int):
-        """`steps` steps of `step_fn` in blocks, `polyak_fn` after each block: one block of all
-        of them ("step"), one per episode collected ("episode"), or one per step ("grad")."""
-        block = {"step": steps, "episode": steps // n_envs, "grad": 1}[config.polyak_every]
+    def _block(pace: str | int, steps: int) -> int:
+        """Gradient steps per target update at `pace`, of a training step's `steps`."""
+        if isinstance(pace, int):
+            return pace
+        return {"step": steps, "episode": steps // n_envs, "grad": 1}[pace]
 
-        def run_block(state: TrainState, block_keys: jax.Array):
+    def _updates(step_fn, targets, state: TrainState, key: jax.Array, steps: int):
+        """`steps` steps of `step_fn` in blocks; each `(polyak_fn, pace)` of `targets` updates its
+        targets after every `_block(pace)` steps: one block of all of them ("step"), one per
+        episode collected ("episode"), one per step ("grad") or one per N steps (an int N).
+        Blocks are the paces' greatest common divisor; a target whose pace is coarser is gated
+        off in the blocks between its updates."""
+        blocks = [_block(pace, steps) for _, pace in targets]
+        block = math.gcd(*blocks)
+
+        def run_block(state: TrainState, xs: tuple[jax.Array, jax.Array]):
+            block_keys, done = xs  # done: steps taken once this block ends
             state, metrics = jax.lax.scan(step_fn, state, block_keys)
-            return polyak_fn(state), metrics
+            for (polyak_fn, _), every in zip(targets, blocks, strict=True):
+                state = polyak_fn(state) if every == block else polyak_fn(state, done % every == 0)
+            return state, metrics
 
         keys = jax.random.split(key, steps)
-        if block == steps:  # one block: no outer loop in the program
-            return run_block(state, keys)
-        return jax.lax.scan(run_block, state, keys.reshape(steps // block, block, *keys.shape[1:]))
+        n = steps // block
+        if n == 1:  # one block: no outer loop in the program
+            return run_block(state, (keys, steps))
+        done = block * jnp.arange(1, n + 1)
+        return jax.lax.scan(run_block, state, (keys.reshape(n, block, *keys.shape[1:]), done))
+
+    low_pace = config.polyak_every
+    high_pace = low_pace if config.high_polyak_every is None else config.high_polyak_every
+    # One pace: both levels' targets in one update, the program as before the split.
+    sac_targets = (
+        [(_polyak, low_pace)]
+        if high_pace == low_pace or high_spec is None
+        else [(_low_polyak, low_pace), (_high_polyak, high_pace)]
+    )
 
     def train_step(state: TrainState, _) -> tuple[TrainState, dict]:
         key, k_roll, k_grad = jax.random.split(state.key, 3)
@@ -530,9 +567,9 @@ def make_train(config: TrainConfig) -> Trainer:
         if learner is not None:  # reward learning first, then policy learning (Algorithm 1)
             k_grad, k_reward = jax.random.split(k_grad)
             state, reward_metrics = _updates(
-                reward_step, _reward_polyak, state, k_reward, reward_steps
+                reward_step, [(_reward_polyak, high_pace)], state, k_reward, reward_steps
             )
-        state, metrics = _updates(grad_step, _polyak, state, k_grad, grad_steps)
+        state, metrics = _updates(grad_step, sac_targets, state, k_grad, grad_steps)
         metrics = jax.tree.map(jnp.mean, {**metrics, **reward_metrics})
         state = state.replace(
             key=key, step=state.step + 1, env_steps=state.env_steps + steps_per_train_step

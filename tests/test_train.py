@@ -384,23 +384,38 @@ def test_paper_preset_paces_targets_as_the_release_and_quick_per_step():
     assert pj.quick_config("maze", "piper").polyak_every == "step"
     with pytest.raises(ValueError, match="polyak_every"):
         pj.task_config("maze", "piper", polyak_every="often").validate()
+    # a whole number of gradient steps that divides a training step's (10 per episode x 32 envs)
+    pj.task_config("maze", "piper", num_envs=32, polyak_every=320).validate()
+    with pytest.raises(ValueError, match="does not divide the 320 gradient steps"):
+        pj.task_config("maze", "hier", num_envs=32, high_polyak_every=64 * 7).validate()
+    with pytest.raises(ValueError, match="positive int"):
+        pj.task_config("maze", "piper", polyak_every=0).validate()
 
 
-# "episode" (the default) runs here; the other two modes, a compile each, with -m slow
+# "episode" (the default) and a split pace run here; the other modes, a compile each, with -m slow
 @pytest.mark.parametrize(
-    "mode",
+    "mode, high_mode",
     [
-        "episode",
-        pytest.param("step", marks=pytest.mark.slow),
-        pytest.param("grad", marks=pytest.mark.slow),
+        ("episode", None),
+        ("grad", "step"),  # each level (and the reward model, the high level's) at its own pace
+        pytest.param("step", None, marks=pytest.mark.slow),
+        pytest.param("grad", None, marks=pytest.mark.slow),
+        pytest.param(4, None, marks=pytest.mark.slow),  # one update per 4 gradient steps
     ],
 )
-def test_polyak_every_moves_targets_a_known_amount(mode):
+def test_polyak_every_moves_targets_a_known_amount(mode, high_mode):
     # With every learning rate at 0 the online networks stay put, so targets started at zero
     # end one training step (2 envs) at (1 - p^n) * online: n = 1 update per training step
-    # ("step"), one per episode collected ("episode", n = num_envs) or one per gradient step
-    # ("grad", n = updates per episode x num_envs).
-    cfg = tiny("maze", "piper", env_overrides=MAZE_EASY, polyak_every=mode, steps_per_chunk=1)
+    # ("step"), one per episode collected ("episode", n = num_envs), one per gradient step
+    # ("grad", n = updates per episode x num_envs) or one per N of them (an int N).
+    cfg = tiny(
+        "maze",
+        "piper",
+        env_overrides=MAZE_EASY,
+        polyak_every=mode,
+        high_polyak_every=high_mode,
+        steps_per_chunk=1,
+    )
     hp = pj.default_hparams("maze", "piper", config=cfg, actor_lr=0.0, critic_lr=0.0, reward_lr=0.0)
     trainer = pj.make_train(cfg)
     state = jax.jit(trainer.init)(jax.random.PRNGKey(0), hp)
@@ -411,14 +426,39 @@ def test_polyak_every_moves_targets_a_known_amount(mode):
         reward=state.reward.replace(target_params=zeros(state.reward.target_params)),
     )
     state = jax.jit(trainer.train_step)(state)[0]
-    per_step = {"step": 1, "episode": cfg.num_envs}
-    sac_n = per_step.get(mode, cfg.updates_per_episode * cfg.num_envs)
-    reward_n = per_step.get(mode, cfg.reward_updates_per_episode * cfg.num_envs)
+
+    def updates(pace, per_episode):
+        steps = per_episode * cfg.num_envs
+        every = (
+            pace
+            if isinstance(pace, int)
+            else {"step": steps, "episode": per_episode, "grad": 1}[pace]
+        )
+        return steps // every
+
+    high = mode if high_mode is None else high_mode
     for online, target, p, n in [
-        (state.low.critic, state.low.target_critic, float(hp.polyak), sac_n),
-        (state.high.critic, state.high.target_critic, float(hp.polyak), sac_n),
-        (state.reward.params, state.reward.target_params, float(hp.reward_polyak), reward_n),
+        (
+            state.low.critic,
+            state.low.target_critic,
+            hp.polyak,
+            updates(mode, cfg.updates_per_episode),
+        ),
+        (
+            state.high.critic,
+            state.high.target_critic,
+            hp.polyak,
+            updates(high, cfg.updates_per_episode),
+        ),
+        (
+            state.reward.params,
+            state.reward.target_params,
+            hp.reward_polyak,
+            updates(high, cfg.reward_updates_per_episode),
+        ),
     ]:
+        p = float(p)
+        assert n >= 1
         for o, t in zip(jax.tree.leaves(online), jax.tree.leaves(target), strict=True):
             np.testing.assert_allclose(
                 np.asarray(t), (1 - p**n) * np.asarray(o), rtol=1e-5, atol=1e-7

@@ -68,8 +68,11 @@ case "$what" in
     # Metrics are written after every evaluation, so a cut run keeps what it measured.
     # EVAL_EVERY_<TASK> (e.g. EVAL_EVERY_HOLLOW=32000) sets a task's --eval-every when several
     # tasks share a call, and GROUPS_<TASK> (e.g. GROUPS_MAZE=piper) its groups instead of GROUP.
+    # REPRODUCE_TAG (e.g. highslow) names the run folders, logs and results apart, so two
+    # reproduce runs of one task with different --set can share a card or a warm machine.
     tasks=$1; groups=$2; shift 2
     task_groups() { local v=GROUPS_${1^^}; echo "${!v:-$groups}"; }
+    tag=${REPRODUCE_TAG:+${REPRODUCE_TAG}_}
     # Memory: 0.9 of the card (REPRODUCE_MEM, less when another mode shares the card) split by
     # variants over every task, so a group of four vmapped variants gets four shares (its
     # buffers are four times one variant's).
@@ -83,14 +86,18 @@ case "$what" in
       every=${!every_var:+--eval-every ${!every_var}}
       for g in $(task_groups "$task"); do
         share=$(python3 -c "print(round(${REPRODUCE_MEM:-0.9} * len('$g'.split(',')) / $nvar, 3))")
-        paper_sweep "/tmp/reproduce_${task}_${g//,/_}" "$out/reproduce_${task}_${g//,/_}.log" \
+        run=reproduce_${tag}${task}_${g//,/_}
+        # A reproduce never resumes: a folder left by an earlier run on a warm machine would be
+        # reported instead of trained (session 40).
+        rm -rf "/tmp/$run"
+        paper_sweep "/tmp/$run" "$out/$run.log" \
           "$share" --tasks "$task" --variants ${g//,/ } --num-envs 32 $every "$@" &
       done
     done
     wait
     for task in $tasks; do  # one task: $out/results (as before); several: $out/results_TASK
-      dest=$out/results; [ "$ntask" -gt 1 ] && dest=$out/results_$task
-      python3 -m experiments report /tmp/reproduce_"$task"_* --out "$dest"
+      dest=$out/results${REPRODUCE_TAG:+_$REPRODUCE_TAG}; [ "$ntask" -gt 1 ] && dest=${dest}_$task
+      python3 -m experiments report /tmp/reproduce_"$tag$task"_* --out "$dest"
     done
     ;;
   collapse)

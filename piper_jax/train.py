@@ -52,11 +52,6 @@ class TrainState:
     hparams: HParams
 
 
-def _gated(polyak: jax.Array, on: jax.Array | bool) -> jax.Array:
-    """`polyak` where `on`, else 1 (a target update that keeps the target)."""
-    return polyak if on is True else jnp.where(on, polyak, 1.0)
-
-
 @dataclasses.dataclass(frozen=True)
 class TrainerParts:
     """The pieces one training step is made of, for drivers other than the fused scan (the
@@ -479,24 +474,25 @@ def make_train(config: TrainConfig) -> Trainer:
         state = state.replace(reward=reward)
         return state, {f"reward/{m}": v for m, v in metrics.items()}
 
-    def _reward_polyak(state: TrainState, on: jax.Array | bool = True) -> TrainState:
+    def _reward_polyak(state: TrainState) -> TrainState:
         """The reward model's target update (same convention as the critics')."""
-        p = _gated(state.hparams.reward_polyak, on)
-        return state.replace(reward=preferences.polyak_update(state.reward, p))
+        reward = preferences.polyak_update(state.reward, state.hparams.reward_polyak)
+        return state.replace(reward=reward)
 
     def _polyak(state: TrainState) -> TrainState:
         return _high_polyak(_low_polyak(state))
 
-    def _low_polyak(state: TrainState, on: jax.Array | bool = True) -> TrainState:
-        """The low level's target update; `on` False (traced) leaves the targets as they are."""
+    def _low_polyak(state: TrainState) -> TrainState:
+        """The low level's target update."""
         if not learns_low:
             return state
-        return state.replace(low=sac.polyak_update(state.low, _gated(state.hparams.polyak, on)))
+        return state.replace(low=sac.polyak_update(state.low, state.hparams.polyak))
 
-    def _high_polyak(state: TrainState, on: jax.Array | bool = True) -> TrainState:
+    def _high_polyak(state: TrainState) -> TrainState:
+        """The high level's target update."""
         if high_spec is None:
             return state
-        return state.replace(high=sac.polyak_update(state.high, _gated(state.hparams.polyak, on)))
+        return state.replace(high=sac.polyak_update(state.high, state.hparams.polyak))
 
     def insert(state: TrainState, ep: hierarchy.Episode) -> TrainState:
         """Normaliser statistics and buffers updated with a batch of episodes `[num_envs]`."""
@@ -520,8 +516,9 @@ def make_train(config: TrainConfig) -> Trainer:
         """`steps` steps of `step_fn` in blocks; each `(polyak_fn, pace)` of `targets` updates its
         targets after every `_block(pace)` steps: one block of all of them ("step"), one per
         episode collected ("episode"), one per step ("grad") or one per N steps (an int N).
-        Blocks are the paces' greatest common divisor; a target whose pace is coarser is gated
-        off in the blocks between its updates."""
+        Blocks are the paces' greatest common divisor; a target whose pace is coarser is skipped
+        in the blocks between its updates (a `cond` on the block count, which no seed changes,
+        so it stays a branch under vmap)."""
         blocks = [_block(pace, steps) for _, pace in targets]
         block = math.gcd(*blocks)
 
@@ -529,7 +526,10 @@ def make_train(config: TrainConfig) -> Trainer:
             block_keys, done = xs  # done: steps taken once this block ends
             state, metrics = jax.lax.scan(step_fn, state, block_keys)
             for (polyak_fn, _), every in zip(targets, blocks, strict=True):
-                state = polyak_fn(state) if every == block else polyak_fn(state, done % every == 0)
+                if every == block:
+                    state = polyak_fn(state)
+                else:
+                    state = jax.lax.cond(done % every == 0, polyak_fn, lambda s: s, state)
             return state, metrics
 
         keys = jax.random.split(key, steps)

@@ -12,7 +12,9 @@ update per collected episode, whatever `num_envs`), once per training step after
 gradient steps (`polyak_every="step"`, the quick preset's), after every gradient step
 (`polyak_every="grad"`, the form of Algorithm 1), or after every N gradient steps
 (`polyak_every=N`: "step" at 32 envs is 320, whatever `num_envs`). `high_polyak_every` paces
-the high level's targets (its critic's and the reward model's) apart from the low level's.
+the high level's targets (its critic's and the reward model's) apart from the low level's:
+"step" by default, so at 32 envs the low level's targets move every 10 gradient steps and the
+high level's every 320.
 """
 
 from __future__ import annotations
@@ -97,9 +99,11 @@ class TrainConfig:
     # An int N: one update per N gradient steps (N must divide a training step's gradient steps).
     polyak_every: str | int = "episode"
     # The high level's critic target and the reward model's target at their own pace (the same
-    # values as polyak_every); None: polyak_every's. The maze's hierarchies learn with slow
-    # targets ("step" at 32 envs: 0.63 PIPER, 0.52 HIER) and not with "episode" (0.16, 0.06).
-    high_polyak_every: str | int | None = None
+    # values as polyak_every); None: polyak_every's. "step" (the default since 2026-12-22): at
+    # 32 envs per seed, per-episode low-level targets under these slow ones gave PIPER the maze
+    # (0.66), the kitchen (1.00) and hollow (0.53) at the paper's size, where "episode" for both
+    # gave 0.16, 0.04 and 0.10 (RESULTS.md). At 1 env per seed it is the release's pace.
+    high_polyak_every: str | int | None = "step"
     norm_eps: float = 0.01
     norm_clip: float = 5.0
     obs_clip: float = 200.0

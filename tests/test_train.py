@@ -377,11 +377,15 @@ def test_numerics_options_reach_the_products():
         pj.make_train(tiny("maze", "hier", compute_dtype="float16"))
 
 
-def test_paper_preset_paces_targets_as_the_release_and_quick_per_step():
-    # The paper preset's targets move once per episode collected, whatever num_envs (the
-    # release's ratio); the quick preset keeps one update per training step (RESULTS.md).
+def test_paper_preset_paces_targets_per_level_and_quick_per_step():
+    # The paper preset's low-level targets move once per episode collected, whatever num_envs
+    # (the release's ratio), its high level's once per training step; the quick preset keeps
+    # one update per training step for both (RESULTS.md).
     assert pj.task_config("kitchen", "flat", num_envs=32).polyak_every == "episode"
     assert pj.quick_config("maze", "piper").polyak_every == "step"
+    # the high level's critic and reward-model targets once per training step by default
+    assert pj.task_config("maze", "piper", num_envs=32).high_polyak_every == "step"
+    assert pj.quick_config("maze", "piper").high_polyak_every == "step"
     with pytest.raises(ValueError, match="polyak_every"):
         pj.task_config("maze", "piper", polyak_every="often").validate()
     # a whole number of gradient steps that divides a training step's (10 per episode x 32 envs)
@@ -398,6 +402,7 @@ def test_paper_preset_paces_targets_as_the_release_and_quick_per_step():
     [
         ("episode", None),
         ("grad", "step"),  # each level (and the reward model, the high level's) at its own pace
+        pytest.param("episode", "step", marks=pytest.mark.slow),  # the paper preset's default
         pytest.param("step", None, marks=pytest.mark.slow),
         pytest.param("grad", None, marks=pytest.mark.slow),
         pytest.param(4, None, marks=pytest.mark.slow),  # one update per 4 gradient steps

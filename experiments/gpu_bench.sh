@@ -122,9 +122,10 @@ case "$what" in
     one clip --num-envs 32 --set demo_action_clip=0.999 "$@" &
     one demo_norm --num-envs 32 --set demo_in_normalizer=True "$@" &
     one tanh_std --num-envs 32 --set log_std_bound=tanh "$@" &
-    # as_is runs the default target pace, one update per episode since 2026-12-22 (RESULTS.md:
-    # 6 of 10 hierarchical pick-and-place runs collapsed with it on 2026-12-14, 2 of 10 with
-    # one per training step); COLLAPSE_POLYAK=1 runs the old pace beside the others.
+    # as_is runs the default target pace: the low level's once per episode, the high level's
+    # once per training step since 2026-12-22 (RESULTS.md: 6 of 10 hierarchical pick-and-place
+    # runs collapsed with one per episode for both on 2026-12-14, 2 of 10 with one per training
+    # step for both); COLLAPSE_POLYAK=1 runs the old uniform pace beside the others.
     [ -n "${COLLAPSE_POLYAK:-}" ] && one polyak_step --num-envs 32 --set polyak_every=step "$@" &
     wait
     ;;

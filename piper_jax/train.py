@@ -541,10 +541,12 @@ def make_train(config: TrainConfig) -> Trainer:
 
     low_pace = config.polyak_every
     high_pace = low_pace if config.high_polyak_every is None else config.high_polyak_every
-    # One pace: both levels' targets in one update, the program as before the split.
+    # One pace (equal blocks, whatever the names: "step" is "episode" at 1 env per seed): both
+    # levels' targets in one update, the program as before the split.
+    same_pace = _block(high_pace, grad_steps) == _block(low_pace, grad_steps)
     sac_targets = (
         [(_polyak, low_pace)]
-        if high_pace == low_pace or high_spec is None
+        if same_pace or high_spec is None
         else [(_low_polyak, low_pace), (_high_polyak, high_pace)]
     )
 

@@ -87,6 +87,11 @@ class TrainConfig:
     log_std_min: float = -20.0
     log_std_max: float = 2.0
     log_std_bound: str = "clip"  # "clip" (the release) or "tanh" (smooth: a gradient everywhere)
+    # L2 weight on the low-level (or flat) actor's pre-tanh means. Hollow PIPER at the paper's
+    # size loses the low-level actor on 2 of 5 seeds: its pre-tanh means run to 1e5 with the
+    # log-std at its top, where the Q, BC and L2-action terms have no gradient (tanh is flat) and
+    # only the 0.001-weighted entropy term pulls back; this term pulls back at any size. 0: off.
+    low_mean_l2: float = 0.0
     # SAC
     gamma: float = 0.99
     auto_entropy: bool = False
@@ -259,6 +264,8 @@ class TrainConfig:
             raise ValueError(
                 f"log_std_bound: expected 'clip' or 'tanh', got {self.log_std_bound!r}"
             )
+        if not self.low_mean_l2 >= 0.0:
+            raise ValueError(f"low_mean_l2: expected >= 0, got {self.low_mean_l2!r}")
         for name in ("polyak_every", "high_polyak_every"):
             self._check_pace(name, getattr(self, name))
         if not 0.0 < self.gamma < 1.0:

@@ -65,6 +65,9 @@ class SACSpec:
     log_std_min: float = -20.0
     log_std_max: float = 2.0
     log_std_bound: str = "clip"  # or "tanh" (networks.Actor)
+    # L2 weight on the actor's pre-tanh means (replay and demo rows): a pull back from the tanh's
+    # flat tails, where no other term of the actor loss has a gradient left. 0: off (the release).
+    mean_l2: float = 0.0
     dtype: str = "float32"  # the networks' compute type ("bfloat16": mixed precision)
 
     @property
@@ -192,6 +195,8 @@ def actor_loss(
     sac = jnp.mean(alpha * logp - q) + action_l2 * jnp.mean(jnp.sum(action**2, axis=-1))
     metrics = {"actor_loss": sac, "entropy": -logp.mean(), **_saturation(spec, mean, log_std)}
     if demo is None:
+        if spec.mean_l2 > 0.0:
+            sac = sac + spec.mean_l2 * _mean_sq(mean)
         return sac, {**metrics, "logp": logp.mean()}
     # Behaviour cloning on the demonstration, only where the demo action beats the policy's
     # according to the critic (Nair et al.'s Q-filter, as the release does).
@@ -203,6 +208,8 @@ def actor_loss(
     keep = jax.lax.stop_gradient((q_demo > q_pi).astype(jnp.float32))
     bc = jnp.sum(keep * jnp.sum((pi_d - demo.action) ** 2, axis=-1))
     loss = sac_weight_with_demo * sac + bc_weight * bc
+    if spec.mean_l2 > 0.0:  # no op in the program unless asked for
+        loss = loss + spec.mean_l2 * _mean_sq(jnp.concatenate([mean, mean_d], axis=0))
     demo_metrics = {
         "bc_loss": bc,
         "q_filter_kept": keep.mean(),
@@ -211,6 +218,11 @@ def actor_loss(
         "demo_input_clipped": jnp.mean(jnp.abs(xd) >= spec.norm_clip),
     }
     return loss, {**metrics, "logp": logp.mean(), **demo_metrics}
+
+
+def _mean_sq(mean: jax.Array) -> jax.Array:
+    """The rows' mean of the summed squared pre-tanh means."""
+    return jnp.mean(jnp.sum(mean.astype(jnp.float32) ** 2, axis=-1))
 
 
 def _saturation(spec: SACSpec, mean: jax.Array, log_std: jax.Array) -> dict:

@@ -124,7 +124,9 @@ def _level_specs(config: TrainConfig, env: envs_mjx.Env) -> tuple[sac.SACSpec, s
     if config.discriminator:  # the discriminator's clipped logit
         bound = discriminator.REWARD_CLIP * horizon_return
         low_range = dict(q_min=-bound, q_max=bound)
-    low = sac.SACSpec(action_size=env.action_size, **low_range, **common)
+    low = sac.SACSpec(
+        action_size=env.action_size, mean_l2=config.low_mean_l2, **low_range, **common
+    )
     if not config.hierarchical:
         return low, None
     # HIER's high-level reward sums k sparse rewards per step.

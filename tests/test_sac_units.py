@@ -95,6 +95,53 @@ def test_critic_loss_against_hand_computation():
     np.testing.assert_allclose(loss, expected, rtol=1e-5)
 
 
+def _saturated_actor(state: sac.SACState, bias: float) -> sac.SACState:
+    """`state` with every pre-tanh mean pushed to about `bias` (the output layer's mean bias)."""
+    params = jax.tree_util.tree_map(lambda x: x, state.actor)
+    layers = params["params"]["MLP_0"]
+    last = sorted(layers, key=lambda n: int(n.split("_")[-1]))[-1]
+    b = layers[last]["bias"]
+    layers[last]["bias"] = b.at[: SPEC.action_size].set(bias)
+    return state.replace(actor=params)
+
+
+def test_mean_l2_adds_its_known_penalty_and_pulls_saturated_means_back():
+    state = _saturated_actor(sac.init(SPEC, jax.random.PRNGKey(1), jnp.float32(0.05)), 40.0)
+    batch, demo = _batch(jax.random.PRNGKey(2)), _batch(jax.random.PRNGKey(4), n=4)
+    args = (state, batch, jnp.float32(0.05), jax.random.PRNGKey(3), jnp.float32(0.0), demo)
+    weights = (jnp.float32(0.0078), jnp.float32(0.001))
+    spec_l2 = sac.SACSpec(**{**SPEC.__dict__, "mean_l2": 1e-3})
+
+    def loss(spec, actor):
+        return sac.actor_loss(spec, actor, *args, *weights)[0]
+
+    x = jnp.concatenate(
+        [sac.preprocess(SPEC, state.normalizer, b.obs, b.goal) for b in (batch, demo)], axis=0
+    )
+    mean, _ = SPEC.actor_net.apply(state.actor, x)
+    expected = 1e-3 * np.mean(np.sum(np.asarray(mean) ** 2, axis=-1))
+    np.testing.assert_allclose(
+        loss(spec_l2, state.actor) - loss(SPEC, state.actor), expected, rtol=1e-4
+    )
+    # without a demo the penalty covers the replay rows alone
+    no_demo = (state, batch, jnp.float32(0.05), jax.random.PRNGKey(3), jnp.float32(0.0), None)
+    diff = (
+        sac.actor_loss(spec_l2, state.actor, *no_demo, *weights)[0]
+        - sac.actor_loss(SPEC, state.actor, *no_demo, *weights)[0]
+    )
+    mean_b = np.asarray(mean[: batch.obs.shape[0]])
+    np.testing.assert_allclose(diff, 1e-3 * np.mean(np.sum(mean_b**2, axis=-1)), rtol=1e-4)
+    # Deep in the tanh's tails only the 0.001-weighted entropy term reaches the means without
+    # the penalty; with it the pull back is orders of magnitude stronger and points inwards.
+    bias_grad = {}
+    for name, spec in (("off", SPEC), ("on", spec_l2)):
+        grads = jax.grad(lambda p, s=spec: loss(s, p))(state.actor)["params"]["MLP_0"]
+        last = sorted(grads, key=lambda n: int(n.split("_")[-1]))[-1]
+        bias_grad[name] = np.asarray(grads[last]["bias"][: SPEC.action_size])
+    assert np.all(bias_grad["on"] > 0)  # descent lowers the means
+    assert np.all(np.abs(bias_grad["on"]) > 100 * np.abs(bias_grad["off"]))
+
+
 def test_target_is_clipped_to_the_reward_range():
     spec = sac.SACSpec(**{**SPEC.__dict__, "q_min": -0.5})
     state = sac.init(spec, jax.random.PRNGKey(1), jnp.float32(0.05))
@@ -214,6 +261,8 @@ def test_config_errors_name_the_field():
         TrainConfig(num_envs=0).validate()
     with pytest.raises(ValueError, match="variant"):
         TrainConfig(variant="nope").validate()
+    with pytest.raises(ValueError, match="low_mean_l2"):
+        TrainConfig(low_mean_l2=-1e-3).validate()
     with pytest.raises(ValueError, match="unknown config field"):
         task_config("maze", not_a_field=3)
     with pytest.raises(ValueError, match="unknown hparam"):

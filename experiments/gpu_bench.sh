@@ -9,7 +9,7 @@
 #   reproduce "TASKS" "GROUPS" -> piper-jax sweep at the paper's preset, a process per task and
 #               group of variants, then piper-jax report per task
 #   collapse -> pick-and-place HIER runs that each change one suspect of the actor collapse
-#               (13 files with gpu.txt: pack them)
+#               (15 files with gpu.txt: pack them)
 #   precision -> PIPER on the easy maze at the paper's sizes in TF32, float32 and bfloat16
 #   evidence -> reproduce maze "piper hier" with an evaluation every 36k env steps
 #               (EVIDENCE_VARIANTS="piper" runs only those, each group its own process)
@@ -102,10 +102,10 @@ case "$what" in
     ;;
   collapse)
     # The pick-and-place low-level actor collapse (RESULTS.md): HIER at the paper's preset,
-    # seeds 0-4, COLLAPSE_STEPS env steps, six processes side by side that differ in one
-    # suspect each: as is, float32-highest matmuls, 8 envs per seed, demo actions clipped, the
-    # demo's states in the low level's normaliser (the release's loader), the log-std bounded
-    # by tanh instead of clipped (the CPU's lead, RESULTS.md).
+    # seeds 0-4, COLLAPSE_STEPS env steps, seven processes side by side that differ in one
+    # suspect or remedy each: as is, float32-highest matmuls, 8 envs per seed, demo actions
+    # clipped, the demo's states in the low level's normaliser (the release's loader), the
+    # log-std bounded by tanh instead of clipped, an L2 pull on the pre-tanh means.
     # Brings back each run's metrics (low_entropy per seed and evaluation) and log; extra
     # arguments go to every process.
     steps=${COLLAPSE_STEPS:-47040}
@@ -122,6 +122,9 @@ case "$what" in
     one clip --num-envs 32 --set demo_action_clip=0.999 "$@" &
     one demo_norm --num-envs 32 --set demo_in_normalizer=True "$@" &
     one tanh_std --num-envs 32 --set log_std_bound=tanh "$@" &
+    # An L2 pull on the pre-tanh means (RESULTS.md, session 43: the collapse's means grow
+    # without end where every other term of the actor loss has lost its gradient).
+    one mean_l2 --num-envs 32 --set low_mean_l2=1e-3 "$@" &
     # as_is runs the default target pace: the low level's once per episode, the high level's
     # once per training step since 2026-12-22 (RESULTS.md: 6 of 10 hierarchical pick-and-place
     # runs collapsed with one per episode for both on 2026-12-14, 2 of 10 with one per training

@@ -87,10 +87,11 @@ class TrainConfig:
     log_std_min: float = -20.0
     log_std_max: float = 2.0
     log_std_bound: str = "clip"  # "clip" (the release) or "tanh" (smooth: a gradient everywhere)
-    # L2 weight on the low-level (or flat) actor's pre-tanh means. Hollow PIPER at the paper's
-    # size loses the low-level actor on 2 of 5 seeds: its pre-tanh means run to 1e5 with the
-    # log-std at its top, where the Q, BC and L2-action terms have no gradient (tanh is flat) and
-    # only the 0.001-weighted entropy term pulls back; this term pulls back at any size. 0: off.
+    # L2 weight on the low-level (or flat) actor's pre-tanh means. Push and hollow at the paper's
+    # size lose the low-level actor on 1-2 of 5 seeds: its pre-tanh means run to 1e5-1e6 with
+    # the log-std at its top, where the Q, BC and L2-action terms have no gradient (tanh is flat)
+    # and only the 0.001-weighted entropy term pulls back; this term pulls back at any size.
+    # 1e-3 kept the collapsing CPU seeds of both healthy (RESULTS.md, 2026-12-22). 0: off.
     low_mean_l2: float = 0.0
     # SAC
     gamma: float = 0.99

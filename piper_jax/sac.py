@@ -195,9 +195,7 @@ def actor_loss(
     sac = jnp.mean(alpha * logp - q) + action_l2 * jnp.mean(jnp.sum(action**2, axis=-1))
     metrics = {"actor_loss": sac, "entropy": -logp.mean(), **_saturation(spec, mean, log_std)}
     if demo is None:
-        if spec.mean_l2 > 0.0:
-            sac = sac + spec.mean_l2 * _mean_sq(mean)
-        return sac, {**metrics, "logp": logp.mean()}
+        return sac + _mean_l2(spec, mean), {**metrics, "logp": logp.mean()}
     # Behaviour cloning on the demonstration, only where the demo action beats the policy's
     # according to the critic (Nair et al.'s Q-filter, as the release does).
     xd = preprocess(spec, state.normalizer, demo.obs, demo.goal)
@@ -207,9 +205,7 @@ def actor_loss(
     q_pi = spec.critic_net.apply(state.critic, xd, jax.lax.stop_gradient(pi_d)).min(axis=-1)
     keep = jax.lax.stop_gradient((q_demo > q_pi).astype(jnp.float32))
     bc = jnp.sum(keep * jnp.sum((pi_d - demo.action) ** 2, axis=-1))
-    loss = sac_weight_with_demo * sac + bc_weight * bc
-    if spec.mean_l2 > 0.0:  # no op in the program unless asked for
-        loss = loss + spec.mean_l2 * _mean_sq(jnp.concatenate([mean, mean_d], axis=0))
+    loss = sac_weight_with_demo * sac + bc_weight * bc + _mean_l2(spec, mean, mean_d)
     demo_metrics = {
         "bc_loss": bc,
         "q_filter_kept": keep.mean(),
@@ -220,9 +216,13 @@ def actor_loss(
     return loss, {**metrics, "logp": logp.mean(), **demo_metrics}
 
 
-def _mean_sq(mean: jax.Array) -> jax.Array:
-    """The rows' mean of the summed squared pre-tanh means."""
-    return jnp.mean(jnp.sum(mean.astype(jnp.float32) ** 2, axis=-1))
+def _mean_l2(spec: SACSpec, *means: jax.Array) -> jax.Array | float:
+    """`spec.mean_l2` times the rows' mean of the summed squared pre-tanh means (of every row
+    of `means`); a constant 0.0, with nothing computed, when the weight is 0."""
+    if spec.mean_l2 == 0.0:
+        return 0.0
+    rows = jnp.concatenate(means, axis=0)
+    return spec.mean_l2 * jnp.mean(jnp.sum(rows**2, axis=-1))
 
 
 def _saturation(spec: SACSpec, mean: jax.Array, log_std: jax.Array) -> dict:

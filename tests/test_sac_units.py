@@ -95,13 +95,17 @@ def test_critic_loss_against_hand_computation():
     np.testing.assert_allclose(loss, expected, rtol=1e-5)
 
 
+def _output_layer(actor_tree: dict) -> dict:
+    """The actor's output layer (kernel, bias) in a parameter or gradient tree."""
+    layers = actor_tree["params"]["MLP_0"]
+    return layers[max(layers, key=lambda n: int(n.split("_")[-1]))]
+
+
 def _saturated_actor(state: sac.SACState, bias: float) -> sac.SACState:
     """`state` with every pre-tanh mean pushed to about `bias` (the output layer's mean bias)."""
-    params = jax.tree_util.tree_map(lambda x: x, state.actor)
-    layers = params["params"]["MLP_0"]
-    last = sorted(layers, key=lambda n: int(n.split("_")[-1]))[-1]
-    b = layers[last]["bias"]
-    layers[last]["bias"] = b.at[: SPEC.action_size].set(bias)
+    params = jax.tree_util.tree_map(lambda x: x, state.actor)  # a copy to edit
+    out = _output_layer(params)
+    out["bias"] = out["bias"].at[: SPEC.action_size].set(bias)
     return state.replace(actor=params)
 
 
@@ -135,9 +139,8 @@ def test_mean_l2_adds_its_known_penalty_and_pulls_saturated_means_back():
     # the penalty; with it the pull back is orders of magnitude stronger and points inwards.
     bias_grad = {}
     for name, spec in (("off", SPEC), ("on", spec_l2)):
-        grads = jax.grad(lambda p, s=spec: loss(s, p))(state.actor)["params"]["MLP_0"]
-        last = sorted(grads, key=lambda n: int(n.split("_")[-1]))[-1]
-        bias_grad[name] = np.asarray(grads[last]["bias"][: SPEC.action_size])
+        grads = jax.grad(lambda p, s=spec: loss(s, p))(state.actor)
+        bias_grad[name] = np.asarray(_output_layer(grads)["bias"][: SPEC.action_size])
     assert np.all(bias_grad["on"] > 0)  # descent lowers the means
     assert np.all(np.abs(bias_grad["on"]) > 100 * np.abs(bias_grad["off"]))
 

@@ -91,8 +91,12 @@ class TrainConfig:
     # size lose the low-level actor on 1-2 of 5 seeds: its pre-tanh means run to 1e5-1e6 with
     # the log-std at its top, where the Q, BC and L2-action terms have no gradient (tanh is flat)
     # and only the 0.001-weighted entropy term pulls back; this term pulls back at any size.
-    # 1e-3 kept the collapsing CPU seeds of both healthy (RESULTS.md, 2026-12-22). 0: off.
+    # 1e-3 kept the collapsing CPU seeds of both healthy (RESULTS.md, 2026-12-22), but on all of
+    # |mean| it also shrank healthy actions (hollow stopped learning, 2026-12-23). 0: off.
     low_mean_l2: float = 0.0
+    # The pull acts only on the part of |pre-tanh mean| beyond this bound (a hinge: healthy means
+    # of a few units feel nothing; tanh(5) is 0.9999 already). 0: on all of it.
+    low_mean_l2_bound: float = 0.0
     # SAC
     gamma: float = 0.99
     auto_entropy: bool = False
@@ -267,6 +271,8 @@ class TrainConfig:
             )
         if not self.low_mean_l2 >= 0.0:
             raise ValueError(f"low_mean_l2: expected >= 0, got {self.low_mean_l2!r}")
+        if not self.low_mean_l2_bound >= 0.0:
+            raise ValueError(f"low_mean_l2_bound: expected >= 0, got {self.low_mean_l2_bound!r}")
         for name in ("polyak_every", "high_polyak_every"):
             self._check_pace(name, getattr(self, name))
         if not 0.0 < self.gamma < 1.0:

@@ -68,6 +68,7 @@ class SACSpec:
     # L2 weight on the actor's pre-tanh means (replay and demo rows): a pull back from the tanh's
     # flat tails, where no other term of the actor loss has a gradient left. 0: off (the release).
     mean_l2: float = 0.0
+    mean_l2_bound: float = 0.0  # the pull acts on |mean| beyond this only (0: on all of it)
     dtype: str = "float32"  # the networks' compute type ("bfloat16": mixed precision)
 
     @property
@@ -217,11 +218,14 @@ def actor_loss(
 
 
 def _mean_l2(spec: SACSpec, *means: jax.Array) -> jax.Array | float:
-    """`spec.mean_l2` times the rows' mean of the summed squared pre-tanh means (of every row
-    of `means`); a constant 0.0, with nothing computed, when the weight is 0."""
+    """`spec.mean_l2` times the rows' mean of the summed squared excess of |pre-tanh mean| over
+    `spec.mean_l2_bound` (of every row of `means`); a constant 0.0, with nothing computed, when
+    the weight is 0."""
     if spec.mean_l2 == 0.0:
         return 0.0
     rows = jnp.concatenate(means, axis=0)
+    if spec.mean_l2_bound > 0.0:  # a hinge: no pull inside the bound
+        rows = jax.nn.relu(jnp.abs(rows) - spec.mean_l2_bound)
     return spec.mean_l2 * jnp.mean(jnp.sum(rows**2, axis=-1))
 
 

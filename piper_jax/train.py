@@ -125,7 +125,11 @@ def _level_specs(config: TrainConfig, env: envs_mjx.Env) -> tuple[sac.SACSpec, s
         bound = discriminator.REWARD_CLIP * horizon_return
         low_range = dict(q_min=-bound, q_max=bound)
     low = sac.SACSpec(
-        action_size=env.action_size, mean_l2=config.low_mean_l2, **low_range, **common
+        action_size=env.action_size,
+        mean_l2=config.low_mean_l2,
+        mean_l2_bound=config.low_mean_l2_bound,
+        **low_range,
+        **common,
     )
     if not config.hierarchical:
         return low, None

@@ -145,6 +145,18 @@ def test_mean_l2_adds_its_known_penalty_and_pulls_saturated_means_back():
     assert np.all(np.abs(bias_grad["on"]) > 100 * np.abs(bias_grad["off"]))
 
 
+def test_mean_l2_bound_pulls_only_beyond_the_bound():
+    spec = sac.SACSpec(**{**SPEC.__dict__, "mean_l2": 1e-2, "mean_l2_bound": 5.0})
+    means = jnp.array([[0.5, -4.9, 3.0, 0.0], [7.0, -9.0, 1.0, 2.0]])
+    # row 0 is inside the bound; row 1 exceeds it by 2 and 4: (4 + 16) / 2 rows
+    np.testing.assert_allclose(sac._mean_l2(spec, means), 1e-2 * 20.0 / 2, rtol=1e-6)
+    inside = jax.grad(lambda m: sac._mean_l2(spec, m))(means[:1])
+    assert np.all(np.asarray(inside) == 0.0)
+    outside = np.asarray(jax.grad(lambda m: sac._mean_l2(spec, m))(means[1:]))
+    assert outside[0, 0] > 0 and outside[0, 1] < 0  # descent pulls both back towards 0
+    assert outside[0, 2] == 0 and outside[0, 3] == 0
+
+
 def test_target_is_clipped_to_the_reward_range():
     spec = sac.SACSpec(**{**SPEC.__dict__, "q_min": -0.5})
     state = sac.init(spec, jax.random.PRNGKey(1), jnp.float32(0.05))
@@ -266,6 +278,8 @@ def test_config_errors_name_the_field():
         TrainConfig(variant="nope").validate()
     with pytest.raises(ValueError, match="low_mean_l2"):
         TrainConfig(low_mean_l2=-1e-3).validate()
+    with pytest.raises(ValueError, match="low_mean_l2_bound"):
+        TrainConfig(low_mean_l2_bound=-1.0).validate()
     with pytest.raises(ValueError, match="unknown config field"):
         task_config("maze", not_a_field=3)
     with pytest.raises(ValueError, match="unknown hparam"):

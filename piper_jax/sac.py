@@ -223,10 +223,9 @@ def _mean_l2(spec: SACSpec, *means: jax.Array) -> jax.Array | float:
     the weight is 0."""
     if spec.mean_l2 == 0.0:
         return 0.0
-    rows = jnp.concatenate(means, axis=0)
-    if spec.mean_l2_bound > 0.0:  # a hinge: no pull inside the bound
-        rows = jax.nn.relu(jnp.abs(rows) - spec.mean_l2_bound)
-    return spec.mean_l2 * jnp.mean(jnp.sum(rows**2, axis=-1))
+    # a hinge, no pull inside the bound; with bound 0 it is the plain square (relu(|x|)^2 = x^2)
+    excess = jax.nn.relu(jnp.abs(jnp.concatenate(means, axis=0)) - spec.mean_l2_bound)
+    return spec.mean_l2 * jnp.mean(jnp.sum(excess**2, axis=-1))
 
 
 def _saturation(spec: SACSpec, mean: jax.Array, log_std: jax.Array) -> dict:

@@ -103,9 +103,10 @@ case "$what" in
   collapse)
     # The pick-and-place low-level actor collapse (RESULTS.md): HIER at the paper's preset,
     # seeds 0-4, COLLAPSE_STEPS env steps, seven processes side by side that differ in one
-    # suspect or remedy each: as is, float32-highest matmuls, 8 envs per seed, demo actions
-    # clipped, the demo's states in the low level's normaliser (the release's loader), the
-    # log-std bounded by tanh instead of clipped, an L2 pull on the pre-tanh means beyond 5.
+    # suspect or remedy each: as is (with the hinge on the pre-tanh means, the default since
+    # 2026-12-23), float32-highest matmuls, 8 envs per seed, demo actions clipped, the demo's
+    # states in the low level's normaliser (the release's loader), the log-std bounded by tanh
+    # instead of clipped, no mean pull (the release's loss, every run before 2026-12-23).
     # Brings back each run's metrics (low_entropy per seed and evaluation) and log; extra
     # arguments go to every process.
     steps=${COLLAPSE_STEPS:-47040}
@@ -122,10 +123,10 @@ case "$what" in
     one clip --num-envs 32 --set demo_action_clip=0.999 "$@" &
     one demo_norm --num-envs 32 --set demo_in_normalizer=True "$@" &
     one tanh_std --num-envs 32 --set log_std_bound=tanh "$@" &
-    # An L2 pull on the pre-tanh means beyond +/-5 (RESULTS.md, sessions 43-44: the collapse's
-    # means grow without end where every other term of the actor loss has lost its gradient; a
-    # pull on all of the mean also shrank the healthy actions, so it acts past tanh's range).
-    one mean_l2 --num-envs 32 --set low_mean_l2=1e-3 --set low_mean_l2_bound=5 "$@" &
+    # Without the hinge pull on the pre-tanh means beyond +/-5 (RESULTS.md, sessions 43-45: the
+    # collapse's means grow without end where every other term of the actor loss has lost its
+    # gradient; with the pull no push or hollow seed collapsed).
+    one no_pull --num-envs 32 --set low_mean_l2=0 "$@" &
     # as_is runs the default target pace: the low level's once per episode, the high level's
     # once per training step since 2026-12-22 (RESULTS.md: 6 of 10 hierarchical pick-and-place
     # runs collapsed with one per episode for both on 2026-12-14, 2 of 10 with one per training

@@ -87,16 +87,18 @@ class TrainConfig:
     log_std_min: float = -20.0
     log_std_max: float = 2.0
     log_std_bound: str = "clip"  # "clip" (the release) or "tanh" (smooth: a gradient everywhere)
-    # L2 weight on the low-level (or flat) actor's pre-tanh means. Push and hollow at the paper's
-    # size lose the low-level actor on 1-2 of 5 seeds: its pre-tanh means run to 1e5-1e6 with
-    # the log-std at its top, where the Q, BC and L2-action terms have no gradient (tanh is flat)
-    # and only the 0.001-weighted entropy term pulls back; this term pulls back at any size.
-    # 1e-3 kept the collapsing CPU seeds of both healthy (RESULTS.md, 2026-12-22), but on all of
-    # |mean| it also shrank healthy actions (hollow stopped learning, 2026-12-23). 0: off.
-    low_mean_l2: float = 0.0
-    # The pull acts only on the part of |pre-tanh mean| beyond this bound (a hinge: healthy means
-    # of a few units feel nothing; tanh(5) is 0.9999 already). 0: on all of it.
-    low_mean_l2_bound: float = 0.0
+    # A hinge pull on the low-level (or flat) actor's pre-tanh means: low_mean_l2 times the
+    # summed squares of the part of |mean| beyond low_mean_l2_bound. Push and hollow at the
+    # paper's size lost the low-level actor on 1-2 of 5 seeds without it: its pre-tanh means ran
+    # to 1e5-1e6 with the log-std at its top, where the Q, BC and L2-action terms have no
+    # gradient (tanh is flat) and only the 0.001-weighted entropy term pulls back. With 1e-3
+    # beyond 5 (tanh(5) = 0.9999: healthy means of a few units feel nothing) no seed of PIPER or
+    # HIER collapsed on push or hollow, and the healthy ones kept their finals (H100,
+    # 2026-12-23; RESULTS.md); bound 0, the pull on all of |mean|, shrank the healthy actions
+    # and hollow stopped learning. The default since 2026-12-23; low_mean_l2=0 turns it off
+    # (runs written before then: experiments/run_dir.py reads them without it).
+    low_mean_l2: float = 1e-3
+    low_mean_l2_bound: float = 5.0
     # SAC
     gamma: float = 0.99
     auto_entropy: bool = False

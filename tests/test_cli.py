@@ -207,6 +207,21 @@ def test_resume_checks_every_variant_of_a_folder_for_changed_defaults(full_run):
         train_run._refuse_changed_hparam_defaults("X", old, hp)
 
 
+def test_a_config_written_before_the_mean_pull_reads_without_it():
+    """A config.json written before `low_mean_l2` existed was a run without the pull: reading it
+    back gives 0, not today's default, while a written value is kept as written."""
+    import piper_jax as pj
+    from experiments import run_dir
+
+    written = run_dir.config_to_json(pj.TrainConfig())
+    assert written["low_mean_l2"] > 0.0  # the default since 2026-12-23
+    assert run_dir.config_from_json(written) == pj.TrainConfig()
+    old = {k: v for k, v in written.items() if k not in ("low_mean_l2", "low_mean_l2_bound")}
+    cfg = run_dir.config_from_json(old)
+    assert (cfg.low_mean_l2, cfg.low_mean_l2_bound) == (0.0, 0.0)
+    assert cfg == pj.TrainConfig(low_mean_l2=0.0, low_mean_l2_bound=0.0)
+
+
 def test_eval_and_plot(full_run, tmp_path):
     out = full_run[0]
     res = cli("eval", "--run", out, "--episodes", "3")

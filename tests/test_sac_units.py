@@ -271,6 +271,19 @@ def test_her_high_sums_k_rewards():
     np.testing.assert_array_equal(tr.next_obs[:, 0], tr.obs[:, 0] + 1)
 
 
+def test_the_hinge_reaches_the_low_level_alone_by_default():
+    """The default config gives the low level (or the flat policy) the hinge pull of 1e-3
+    beyond 5 and the high level none; `low_mean_l2=0` turns it off."""
+    from piper_jax import train
+
+    env = envs_mjx.make("maze")
+    low, high = train._level_specs(TrainConfig(variant="hier"), env)
+    assert (low.mean_l2, low.mean_l2_bound) == (1e-3, 5.0)
+    assert (high.mean_l2, high.mean_l2_bound) == (0.0, 0.0)
+    flat, none = train._level_specs(TrainConfig(variant="flat", low_mean_l2=0.0), env)
+    assert flat.mean_l2 == 0.0 and none is None
+
+
 def test_config_errors_name_the_field():
     with pytest.raises(ValueError, match="num_envs"):
         TrainConfig(num_envs=0).validate()

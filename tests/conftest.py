@@ -4,6 +4,11 @@ import os
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 os.environ.setdefault("MUJOCO_GL", "egl")
+# Tests run tiny programs a few times each, so XLA's optimisation passes cost more than they
+# save: without them a cold push PIPER program took 60 s instead of 84 s here (tracing, which
+# this does not touch, is most of the rest). CLI processes the tests start inherit it;
+# JAX_DISABLE_MOST_OPTIMIZATIONS=0 restores the full pipeline.
+os.environ.setdefault("JAX_DISABLE_MOST_OPTIMIZATIONS", "1")
 
 from envs_mjx import _jax_setup
 

@@ -286,7 +286,20 @@ def test_corrupt_checkpoint_is_reported(full_run, tmp_path, capsys):
     assert "corrupt" in err and err.count("\n") == 0
 
 
-def test_sweep_groups_variants_and_plot_merges(tmp_path):
+def _sweep(tmp_path, *variants: str) -> str:
+    out = str(tmp_path / "sweep")
+    toy = [a for a in TOY if a not in ("--task", "maze", "--variant", "flat")]
+    args = ("--tasks", "maze", "--variants", *variants, *toy, "--total-steps", "1800")
+    res = cli("sweep", *args, "--out", out)
+    assert res.returncode == 0, res.stderr
+    assert sorted(os.listdir(os.path.join(out, "maze"))) == sorted(variants)
+    png = str(tmp_path / "sweep.png")
+    assert main(["plot", out, "--out", png]) == 0 and os.path.isfile(png)
+    return out
+
+
+def test_sweep_writes_a_folder_per_variant_and_plots(tmp_path):
+    """The toy's own program (full_run's, read from the cache): the sweep's folders and plot."""
     from experiments.sweep import group_variants
 
     assert group_variants(["hier", "piper", "flat", "piper_no_v"]) == [
@@ -294,26 +307,14 @@ def test_sweep_groups_variants_and_plot_merges(tmp_path):
         ["piper", "piper_no_v"],
         ["flat"],
     ]
-    out = str(tmp_path / "sweep")
-    toy = [a for a in TOY if a not in ("--task", "maze", "--variant", "flat")]
-    res = cli(
-        "sweep",
-        "--tasks",
-        "maze",
-        "--variants",
-        "flat",
-        "sac_dense",  # a second single-level program: cheaper to compile than a hierarchy
-        *toy,
-        "--total-steps",
-        "1800",
-        "--out",
-        out,
-    )
-    assert res.returncode == 0, res.stderr
-    assert sorted(os.listdir(os.path.join(out, "maze"))) == ["flat", "sac_dense"]
+    out = _sweep(tmp_path, "flat")
+    assert {r["seed"] for r in rows(os.path.join(out, "maze", "flat"))} == {0, 1}
+
+
+@pytest.mark.slow  # a second program's cold compile (about a minute on 2 cores)
+def test_sweep_runs_each_group_and_plot_merges(tmp_path):
+    out = _sweep(tmp_path, "flat", "sac_dense")  # sac_dense: a second single-level program
     assert {r["variant"] for r in rows(os.path.join(out, "maze", "sac_dense"))} == {"sac_dense"}
-    png = str(tmp_path / "sweep.png")
-    assert main(["plot", out, "--out", png]) == 0 and os.path.isfile(png)
 
 
 def test_render_writes_a_gif_or_says_why_not(full_run, tmp_path):

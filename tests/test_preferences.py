@@ -222,15 +222,16 @@ def test_rflat_end_to_end():
     assert np.isfinite(np.asarray(metrics["low/critic_loss"])).all()
 
 
-# hollow stands for the three tabletop tasks (one env family; each env has its own tests in
-# test_manipulation). pick_place, push and kitchen (whose env, demo and primitives have their own
-# tests) run with -m slow: one to two minutes of compiling each on the CI machine
+# push stands for the three tabletop tasks (one env family; each env has its own tests in
+# test_manipulation): its program compiles in 84 s cold on this 2-core machine, hollow's (40
+# contacts) in 105 s. pick_place, hollow and kitchen (whose env, demo and primitives have their
+# own tests) run with -m slow.
 @pytest.mark.parametrize(
     "task",
     [
         pytest.param("pick_place", marks=pytest.mark.slow),
-        pytest.param("push", marks=pytest.mark.slow),
-        "hollow",
+        "push",
+        pytest.param("hollow", marks=pytest.mark.slow),
         pytest.param("kitchen", marks=pytest.mark.slow),
     ],
 )

@@ -161,22 +161,35 @@ def test_buffer_fills_with_rollouts(hier_maze):
     assert float(hb.env_reward[:n].min()) >= -env.subgoal_period
 
 
-def test_demo_in_normalizer_adds_the_demo_states_once():
-    env = envs_mjx.make("push")
-    for on, count in ((False, 0), (True, 2 * env.horizon)):
-        trainer = pj.make_train(tiny("push", "flat").with_overrides(demo_in_normalizer=on))
-        state = jax.jit(trainer.init)(jax.random.PRNGKey(0), pj.default_hparams("push"))
-        norm = state.low.normalizer
-        assert int(norm.count) == count
-        if on:  # the demo's mean state, not the agent's (no episode collected yet)
-            obs = state.demo_buffer.data.obs[0, :-1]
-            np.testing.assert_allclose(norm.mean[: obs.shape[-1]], obs.mean(0), rtol=1e-5)
-
-
-def test_flat_on_manipulation_with_demo():
+@pytest.fixture(scope="module")
+def push_flat():
+    """FLAT on push at toy size and its first state: the demo tests share its programs."""
     trainer = pj.make_train(tiny("push", "flat"))
     hp = pj.default_hparams("push")
-    state = jax.jit(trainer.init)(jax.random.PRNGKey(0), hp)
+    return trainer, hp, jax.jit(trainer.init)(jax.random.PRNGKey(0), hp)
+
+
+def test_demo_options_reach_the_stored_demo_and_the_normaliser(push_flat):
+    """`demo_action_clip` clips the stored demo's actions; `demo_in_normalizer` adds its states
+    to the low level's normaliser once (both off by default). One init with both on, beside
+    the default's."""
+    with pytest.raises(ValueError, match="demo_action_clip"):
+        tiny("push", "flat", demo_action_clip=0.0).validate()
+    _, hp, full = push_flat
+    options = tiny("push", "flat", demo_action_clip=0.9, demo_in_normalizer=True)
+    both = jax.jit(pj.make_train(options).init)(jax.random.PRNGKey(0), hp)
+    a = np.asarray(full.demo_buffer.data.action[0])
+    b = np.asarray(both.demo_buffer.data.action[0])
+    assert np.abs(a).max() == 1.0  # the scripted push saturates some commands
+    np.testing.assert_allclose(b, np.clip(a, -0.9, 0.9))
+    assert int(full.low.normalizer.count) == 0
+    assert int(both.low.normalizer.count) == 2 * envs_mjx.make("push").horizon
+    obs = both.demo_buffer.data.obs[0, :-1]  # the demo's mean state: no episode collected yet
+    np.testing.assert_allclose(both.low.normalizer.mean[: obs.shape[-1]], obs.mean(0), rtol=1e-5)
+
+
+def test_flat_on_manipulation_with_demo(push_flat):
+    trainer, _, state = push_flat
     assert state.high is None and state.demo_buffer is not None
     assert int(state.demo_buffer.size) == 1
     state, metrics = jax.jit(trainer.run_chunk)(state)
@@ -217,19 +230,6 @@ def test_every_task_end_to_end(task, variant):
     state = jax.jit(trainer.init)(jax.random.PRNGKey(0), pj.default_hparams(task))
     state, metrics = jax.jit(trainer.run_chunk)(state)
     assert np.isfinite(np.asarray(metrics["low/critic_loss"])).all()
-
-
-def test_demo_action_clip_bounds_the_stored_demo():
-    with pytest.raises(ValueError, match="demo_action_clip"):
-        tiny("push", "flat", demo_action_clip=0.0).validate()
-    hp = pj.default_hparams("push")
-    key = jax.random.PRNGKey(0)
-    full = jax.jit(pj.make_train(tiny("push", "flat")).init)(key, hp)
-    clipped = jax.jit(pj.make_train(tiny("push", "flat", demo_action_clip=0.9)).init)(key, hp)
-    a = np.asarray(full.demo_buffer.data.action[0])
-    b = np.asarray(clipped.demo_buffer.data.action[0])
-    assert np.abs(a).max() == 1.0  # the scripted push saturates some commands
-    np.testing.assert_allclose(b, np.clip(a, -0.9, 0.9))
 
 
 def _sac_dense_on_push():

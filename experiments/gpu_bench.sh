@@ -117,12 +117,15 @@ case "$what" in
         --overwrite "$@"
       cp "/tmp/collapse_$name/pick_place/hier/metrics.jsonl" "$out/collapse_$name.jsonl"
     }
+    # The suspects run without the pull (the release's loss), so each shows its own effect
+    # against no_pull; as_is is today's default.
+    off=(--set low_mean_l2=0)
     one as_is --num-envs 32 "$@" &
-    one highest --num-envs 32 --set matmul_precision=highest "$@" &
-    one envs8 --num-envs 8 "$@" &
-    one clip --num-envs 32 --set demo_action_clip=0.999 "$@" &
-    one demo_norm --num-envs 32 --set demo_in_normalizer=True "$@" &
-    one tanh_std --num-envs 32 --set log_std_bound=tanh "$@" &
+    one highest --num-envs 32 "${off[@]}" --set matmul_precision=highest "$@" &
+    one envs8 --num-envs 8 "${off[@]}" "$@" &
+    one clip --num-envs 32 "${off[@]}" --set demo_action_clip=0.999 "$@" &
+    one demo_norm --num-envs 32 "${off[@]}" --set demo_in_normalizer=True "$@" &
+    one tanh_std --num-envs 32 "${off[@]}" --set log_std_bound=tanh "$@" &
     # Without the hinge pull on the pre-tanh means beyond +/-5 (RESULTS.md, sessions 43-45: the
     # collapse's means grow without end where every other term of the actor loss has lost its
     # gradient; with the pull no push or hollow seed collapsed).
@@ -131,7 +134,8 @@ case "$what" in
     # once per training step since 2026-12-22 (RESULTS.md: 6 of 10 hierarchical pick-and-place
     # runs collapsed with one per episode for both on 2026-12-14, 2 of 10 with one per training
     # step for both); COLLAPSE_POLYAK=1 runs the old uniform pace beside the others.
-    [ -n "${COLLAPSE_POLYAK:-}" ] && one polyak_step --num-envs 32 --set polyak_every=step "$@" &
+    [ -n "${COLLAPSE_POLYAK:-}" ] && one polyak_step --num-envs 32 "${off[@]}" \
+      --set polyak_every=step "$@" &
     wait
     ;;
   precision)

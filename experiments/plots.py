@@ -9,6 +9,8 @@ from collections import defaultdict
 
 import numpy as np
 
+from experiments.config_history import config_as_run
+
 
 def read_metrics(run_dir: str) -> list[dict]:
     """The rows of `run_dir/metrics.jsonl`."""
@@ -50,7 +52,8 @@ def settings(run_dir: str, variant: str) -> dict:
         return {}
     with open(path) as f:
         record = json.load(f)
-    out = {f"config.{k}": v for k, v in record.get("config", {}).items() if k != "variant"}
+    config = config_as_run(record["config"]) if "config" in record else {}
+    out = {f"config.{k}": v for k, v in config.items() if k != "variant"}
     out.update({f"env.{k}": v for k, v in record.get("env", {}).items()})
     out["preset"] = record.get("preset")
     # The values in force where the folder recorded them for this variant; else only what

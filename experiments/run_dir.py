@@ -18,6 +18,7 @@ import orbax.checkpoint as ocp
 from flax import serialization
 
 import piper_jax as pj
+from experiments.config_history import config_as_run
 from experiments.errors import UsageError
 
 CONFIG = "config.json"
@@ -36,15 +37,9 @@ def env_config_to_json(env) -> dict:
     return config_to_json(env.config)
 
 
-# Fields added to TrainConfig after runs had been written, whose default has since changed: a
-# config.json without one was written when the run behaved as this value, not today's default
-# (the pre-tanh mean pull: added off in session 43, on by default since 2026-12-23).
-FIELDS_BEFORE_THEY_EXISTED: dict[str, Any] = {"low_mean_l2": 0.0, "low_mean_l2_bound": 0.0}
-
-
 def config_from_json(data: dict) -> pj.TrainConfig:
     """The TrainConfig written by `config_to_json`; a field the file predates takes the value the
-    run had then (`FIELDS_BEFORE_THEY_EXISTED`), any other missing one its default."""
+    run had then (`config_history`), any other missing one its default."""
 
     def tup(x):
         return tuple(tup(v) for v in x) if isinstance(x, list) else x
@@ -53,8 +48,7 @@ def config_from_json(data: dict) -> pj.TrainConfig:
     unknown = sorted(set(data) - fields)
     if unknown:
         raise UsageError(f"config.json has unknown fields {unknown}")
-    values = {**FIELDS_BEFORE_THEY_EXISTED, **data}
-    return pj.TrainConfig(**{k: tup(v) for k, v in values.items()})
+    return pj.TrainConfig(**{k: tup(v) for k, v in config_as_run(data).items()})
 
 
 def write_config(run: str, record: dict) -> None:

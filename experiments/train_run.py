@@ -285,7 +285,9 @@ def resume(out: str, args=None) -> int:
         given.variant = args.variant or cfg.variant
         given.preset = getattr(args, "preset_given", None) or record.get("preset", "quick")
         new_cfg, new_hp = build_config(given)
-        fields = run_dir.config_differences(run_dir.config_to_json(new_cfg), record["config"])
+        # against the run as read back (fields its config.json predates at their old values)
+        written = run_dir.config_to_json(cfg)
+        fields = run_dir.config_differences(run_dir.config_to_json(new_cfg), written)
         if new_hp != record.get("hparam_changes", {}):
             fields.append("hparams")
         if args.seeds and sorted(args.seeds) != sorted(record["seeds"]):

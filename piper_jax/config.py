@@ -88,7 +88,8 @@ class TrainConfig:
     log_std_max: float = 2.0
     log_std_bound: str = "clip"  # "clip" (the release) or "tanh" (smooth: a gradient everywhere)
     # A hinge pull on the low-level (or flat) actor's pre-tanh means: low_mean_l2 times the
-    # summed squares of the part of |mean| beyond low_mean_l2_bound. Push and hollow at the
+    # batch mean (demo rows included) of the summed squares of the part of |mean| beyond
+    # low_mean_l2_bound. Push and hollow at the
     # paper's size lost the low-level actor on 1-2 of 5 seeds without it: its pre-tanh means ran
     # to 1e5-1e6 with the log-std at its top, where the Q, BC and L2-action terms have no
     # gradient (tanh is flat) and only the 0.001-weighted entropy term pulls back. With 1e-3
@@ -96,7 +97,7 @@ class TrainConfig:
     # HIER collapsed on push or hollow, and the healthy ones kept their finals (H100,
     # 2026-12-23; RESULTS.md); bound 0, the pull on all of |mean|, shrank the healthy actions
     # and hollow stopped learning. The default since 2026-12-23; low_mean_l2=0 turns it off
-    # (runs written before then: experiments/run_dir.py reads them without it).
+    # (runs written before then read back without it: experiments/config_history.py).
     low_mean_l2: float = 1e-3
     low_mean_l2_bound: float = 5.0
     # SAC

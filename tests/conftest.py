@@ -2,6 +2,8 @@
 
 import os
 
+import pytest
+
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 os.environ.setdefault("MUJOCO_GL", "egl")
 # Tests run tiny programs a few times each, so XLA's optimisation passes cost more than they
@@ -19,3 +21,15 @@ if worker := os.environ.get("PYTEST_XDIST_WORKER"):
     os.environ["PIPER_JAX_CACHE"] = os.path.join(_jax_setup.default_cache_dir(), worker)
 
 _jax_setup.configure()
+
+
+@pytest.fixture
+def full_xla():
+    """XLA's whole pipeline for one test: memory plans and donation are checked as the GPU
+    benchmarks compile them, not as the suite's unoptimised programs."""
+    import jax
+
+    before = os.environ["JAX_DISABLE_MOST_OPTIMIZATIONS"].lower() in ("1", "true", "yes", "on")
+    jax.config.update("jax_disable_most_optimizations", False)
+    yield
+    jax.config.update("jax_disable_most_optimizations", before)

@@ -9,7 +9,7 @@ from experiments import bench_memory
 pytestmark = pytest.mark.slow
 
 
-def test_donated_chunk_plans_one_copy_of_the_state():
+def test_donated_chunk_plans_one_copy_of_the_state(full_xla):
     toy = {**TINY, "num_envs": 1, "steps_per_chunk": 1, "total_env_steps": 4 * 225}
     kept, donated = (
         bench_memory.program_memory("maze", "piper", 2, donate, **toy) for donate in (False, True)

@@ -220,6 +220,29 @@ def test_a_config_written_before_the_mean_pull_reads_without_it():
     cfg = run_dir.config_from_json(old)
     assert (cfg.low_mean_l2, cfg.low_mean_l2_bound) == (0.0, 0.0)
     assert cfg == pj.TrainConfig(low_mean_l2=0.0, low_mean_l2_bound=0.0)
+    # the high level's own pace: before it existed, the high targets followed polyak_every's
+    older = {k: v for k, v in old.items() if k != "high_polyak_every"}
+    assert run_dir.config_from_json(older).high_polyak_every is None
+
+
+def test_resume_of_a_run_written_before_the_mean_pull(full_run, tmp_path, capsys):
+    """`train --resume` with options on a run written before `low_mean_l2` existed: today's
+    default is a different config (named), the old values given with --set are the same run."""
+    import shutil
+
+    out = str(tmp_path / "old_pull")
+    shutil.copytree(full_run[0], out)
+    path = os.path.join(out, "config.json")
+    record = json.loads(Path(path).read_text())
+    for field in ("low_mean_l2", "low_mean_l2_bound"):
+        del record["config"][field]
+    Path(path).write_text(json.dumps(record))
+    assert main(["train", "--resume", out, *TOY]) == 2
+    err = capsys.readouterr().err
+    assert "different config: low_mean_l2, low_mean_l2_bound" in err
+    old = ["--set", "low_mean_l2=0", "--set", "low_mean_l2_bound=0"]
+    assert main(["train", "--resume", out, *TOY, *old]) == 0
+    assert "is complete" in capsys.readouterr().out
 
 
 def test_eval_and_plot(full_run, tmp_path):

@@ -55,7 +55,7 @@ def test_pad_unpad_and_counts():
 
 
 @pytest.mark.parametrize("mesh", [None, "one device"])
-def test_member_chunk_donates_the_state(mesh):
+def test_member_chunk_donates_the_state(mesh, full_xla):
     """The chunk program writes its new state over the old one (no second copy of the
     buffers) and still computes per member."""
 

@@ -29,7 +29,7 @@ def full_xla():
     benchmarks compile them, not as the suite's unoptimised programs."""
     import jax
 
-    before = os.environ["JAX_DISABLE_MOST_OPTIMIZATIONS"].lower() in ("1", "true", "yes", "on")
+    before = jax.config.values["jax_disable_most_optimizations"]  # as jax parsed the variable
     jax.config.update("jax_disable_most_optimizations", False)
     yield
     jax.config.update("jax_disable_most_optimizations", before)

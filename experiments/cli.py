@@ -1,4 +1,5 @@
-"""The `piper-jax` command line: train, sweep, eval, resume, plot, render, bench, tasks, variants.
+"""The `piper-jax` command line: train, sweep, eval, resume, plot, report, figures, render,
+export, demo, bench, tasks, variants.
 
 Bad input (unknown task or variant, bad numbers, duplicate seeds, an existing --out, a corrupt
 checkpoint, an unknown --set key) is reported as one line on stderr with exit code 2.
@@ -156,6 +157,12 @@ def _cmd_report(args) -> int:
     return report.run(args.runs, args.out)
 
 
+def _cmd_figures(args) -> int:
+    from experiments import figures
+
+    return figures.run(args.manifest, args.out)
+
+
 def _cmd_export(args) -> int:
     from experiments import evaluate_run
 
@@ -224,6 +231,8 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from experiments.figures import DEFAULT_MANIFEST  # numpy only, no jax
+
     parser = _Parser(prog="piper-jax", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
@@ -269,6 +278,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("runs", nargs="+")
     p.add_argument("--out", required=True)
     p.set_defaults(fn=_cmd_report)
+
+    p = sub.add_parser(
+        "figures", help="a figure per task (one curve per method) and a table, from a manifest"
+    )
+    p.add_argument(
+        "--manifest",
+        default=DEFAULT_MANIFEST,
+        help="which run stands for each method on each task (default: %(default)s)",
+    )
+    p.add_argument("--out", default=None, help="default: the manifest's folder")
+    p.set_defaults(fn=_cmd_figures)
 
     p = sub.add_parser("render", help="render one evaluation episode of a run (gif or mp4)")
     p.add_argument("--run", required=True)

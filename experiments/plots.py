@@ -65,11 +65,24 @@ def settings(run_dir: str, variant: str) -> dict:
     return out
 
 
-def legend_names(run_dirs: list[str], labels: dict[str, str] | None = None) -> dict:
+def drawn_variants(run_dir: str, only: dict[str, set[str]] | None = None) -> list[str]:
+    """The variants of a run folder a plot draws: all it holds, or those `only` names for it."""
+    held = {r["variant"] for r in read_metrics(run_dir)}
+    if only is not None and run_dir in only:
+        held &= set(only[run_dir])
+    return sorted(held)
+
+
+def legend_names(
+    run_dirs: list[str],
+    labels: dict[str, str] | None = None,
+    only: dict[str, set[str]] | None = None,
+) -> dict:
     """(run folder, variant) -> the curve it joins: the variant, or for a folder given a label
-    the label (with the variant after it where the folders of that label hold several)."""
+    the label (with the variant after it where the folders of that label hold several); `only`
+    keeps some of a folder's variants (a folder of several vmapped variants, one wanted)."""
     labels = labels or {}
-    variants = {d: sorted({r["variant"] for r in read_metrics(d)}) for d in run_dirs}
+    variants = {d: drawn_variants(d, only) for d in run_dirs}
     per_label: dict[str, set] = defaultdict(set)
     for d in run_dirs:
         if d in labels:
@@ -85,12 +98,16 @@ def legend_names(run_dirs: list[str], labels: dict[str, str] | None = None) -> d
     return names
 
 
-def pooling_conflicts(run_dirs: list[str], labels: dict[str, str] | None = None) -> list[str]:
+def pooling_conflicts(
+    run_dirs: list[str],
+    labels: dict[str, str] | None = None,
+    only: dict[str, set[str]] | None = None,
+) -> list[str]:
     """One line per curve whose seeds come from run folders with different settings: a plot
     pools a curve's runs (a variant's, or a label's) into one, which would hide such a
     difference."""
     by_curve: dict[str, list[tuple[str, str]]] = defaultdict(list)
-    for (d, variant), name in legend_names(run_dirs, labels).items():
+    for (d, variant), name in legend_names(run_dirs, labels, only).items():
         by_curve[name].append((d, variant))
     lines = []
     for name, members in sorted(by_curve.items()):
@@ -128,10 +145,12 @@ def success_plot(
     path: str,
     title: str | None = None,
     labels: dict[str, str] | None = None,
+    only: dict[str, set[str]] | None = None,
 ) -> bool:
     """Writes the success plot of one or more runs, one curve per variant, or per label for
     the folders `labels` names (so runs of one variant with different settings can be drawn
-    apart); False if matplotlib is missing."""
+    apart), of the variants `only` keeps where it names a folder; False if matplotlib is
+    missing."""
     try:
         import matplotlib
 
@@ -141,22 +160,39 @@ def success_plot(
     except ImportError:
         print("matplotlib is not installed (pip install 'piper-jax[plot]'): no plot written")
         return False
-    for line in pooling_conflicts(run_dirs, labels):
+    for line in pooling_conflicts(run_dirs, labels, only):
         print(
             f"piper-jax: warning: {line}; plot them apart or label them (LABEL=DIR) to compare",
             file=sys.stderr,
         )
-    names = legend_names(run_dirs, labels)
-    rows = [{**r, "variant": names[d, r["variant"]]} for d in run_dirs for r in read_metrics(d)]
-    fig, ax = plt.subplots(figsize=(5.5, 3.5))
-    for variant, (steps, mean, std) in sorted(curves(rows).items()):
-        ax.plot(steps, mean, label=variant)
-        ax.fill_between(steps, np.clip(mean - std, 0, 1), np.clip(mean + std, 0, 1), alpha=0.25)
+    names = legend_names(run_dirs, labels, only)
+    rows = [
+        {**r, "variant": names[d, r["variant"]]}
+        for d in run_dirs
+        for r in read_metrics(d)
+        if (d, r["variant"]) in names
+    ]
+    drawn = sorted(curves(rows).items())
+    many = len(drawn) > 6  # a legend that would cover the curves goes beside them
+    fig, ax = plt.subplots(figsize=(7.5 if many else 5.5, 3.5))
+    for i, (variant, (steps, mean, std)) in enumerate(drawn):
+        # the default cycle has 10 colours: past them a curve is dashed, not a repeated colour
+        (line,) = ax.plot(steps, mean, label=variant, linestyle="--" if i >= 10 else "-")
+        ax.fill_between(
+            steps,
+            np.clip(mean - std, 0, 1),
+            np.clip(mean + std, 0, 1),
+            alpha=0.25,
+            color=line.get_color(),
+        )
     ax.set(xlabel="environment steps (per seed)", ylabel="success rate", ylim=(-0.02, 1.02))
     ax.xaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(_steps_label))
     if title:
         ax.set_title(title)
-    ax.legend()
+    if many:
+        ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize="small")
+    else:
+        ax.legend()
     ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=120)

@@ -1,0 +1,184 @@
+"""`piper-jax figures`: the paper-style figure of each task (one curve per method) and one table
+of every method's final success, from the runs a manifest names.
+
+The manifest (`experiments/results/figures.json`) names, per task, the run folder that stands
+for each method: RESULTS.md has many runs of one method (settings tried, cards, paces), and the
+figures draw one of each. Every number in the table is read from the runs' metrics and configs;
+the settings columns say where a run's differ from another's (target pace, mean pull,
+labelling), so a method that has not run with today's defaults shows it.
+
+    piper-jax figures                     # experiments/results/figures.json, written beside it
+    piper-jax figures --manifest M.json --out DIR
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+
+from experiments import plots, report
+from experiments.config_history import config_as_run
+from experiments.errors import UsageError
+
+DEFAULT_MANIFEST = os.path.join("experiments", "results", "figures.json")
+
+
+@dataclasses.dataclass(frozen=True)
+class Entry:
+    """One method's curve on one task: `variant` as found in the metrics of `run`."""
+
+    task: str
+    variant: str
+    run: str  # the run folder, resolved against the manifest's folder
+    date: str
+
+
+def load_manifest(path: str) -> list[Entry]:
+    """The manifest's entries in its order; a missing run, a variant the run does not hold or a
+    method named twice for one task is a UsageError."""
+    if not os.path.isfile(path):
+        raise UsageError(f"{path!r}: no such manifest")
+    with open(path) as f:
+        try:
+            tasks = json.load(f)["tasks"]
+        except (json.JSONDecodeError, KeyError) as err:
+            raise UsageError(f"{path!r}: not a figures manifest ({err})") from None
+    root = os.path.dirname(os.path.abspath(path))
+    entries = []
+    for task, items in tasks.items():
+        seen = set()
+        for item in items:
+            missing = {"variant", "run", "date"} - set(item)
+            if missing:
+                raise UsageError(f"{path!r}: {task} entry {item} lacks {sorted(missing)}")
+            variant, run = item["variant"], os.path.join(root, item["run"])
+            if variant in seen:
+                raise UsageError(f"{path!r}: {task} names {variant!r} twice")
+            seen.add(variant)
+            if not os.path.isfile(os.path.join(run, "metrics.jsonl")):
+                raise UsageError(f"{path!r}: {task}/{variant}: {item['run']!r} holds no metrics")
+            if variant not in plots.drawn_variants(run):
+                raise UsageError(
+                    f"{path!r}: {task}/{variant}: {item['run']!r} holds no {variant!r} rows"
+                )
+            entries.append(Entry(task, variant, run, item["date"]))
+    return entries
+
+
+def _pace(value) -> str:
+    """A target pace as the table writes it: the mode's name, or a number of gradient steps."""
+    return value if isinstance(value, str) else f"every {value} updates"
+
+
+def run_settings(entry: Entry) -> dict[str, str]:
+    """What set the entry's run apart: its target paces, its pull on the low level's pre-tanh
+    means and its labelling, as the run's config.json recorded them ("-" where the method has
+    no such part)."""
+    from piper_jax.config import HIERARCHICAL, PREFERENCE_VARIANTS
+
+    with open(os.path.join(entry.run, "config.json")) as f:
+        record = json.load(f)
+    config = config_as_run(record["config"])
+    low, high = config.get("polyak_every", "step"), config.get("high_polyak_every")
+    paced_high = entry.variant in HIERARCHICAL or entry.variant in PREFERENCE_VARIANTS
+    l2, bound = config.get("low_mean_l2", 0.0), config.get("low_mean_l2_bound", 0.0)
+    if not l2:
+        pull = "none"
+    elif bound:
+        pull = f"hinge ({l2:g} beyond {bound:g})"
+    else:
+        pull = f"L2 {l2:g}"
+    hparams = plots.recorded_hparams(record).get(entry.variant)
+    if entry.variant not in PREFERENCE_VARIANTS:
+        labelling = "-"
+    elif hparams is None:  # a folder of several variants from before each one's were written
+        labelling = "not recorded"
+    else:
+        labelling = f"{hparams['pref_relabel_prob']:.1f}"
+    return {
+        "targets": f"{_pace(low)} / {_pace(low if high is None else high)}"
+        if paced_high
+        else _pace(low),
+        "mean pull": pull,
+        "labelling": labelling,
+        "card": record.get("device", "?"),
+    }
+
+
+def table_rows(entries: list[Entry]) -> list[dict]:
+    """One row per entry: its final success over seeds (each seed's last evaluation, as
+    `piper-jax report` computes it), env steps, training time and settings."""
+    rows = []
+    for entry in entries:
+        summary = [r for r in report.summarise([entry.run]) if r["variant"] == entry.variant]
+        (found,) = summary  # one task per run folder
+        rows.append(
+            {
+                "task": entry.task,
+                "variant": entry.variant,
+                "seeds": found["seeds"],
+                "final_success_mean": found["final_success_mean"],
+                "final_success_std": found["final_success_std"],
+                "env_steps": found["env_steps"],
+                "wall_time_s": found["wall_time_s"],
+                "date": entry.date,
+                "run": entry.run,
+                **run_settings(entry),
+            }
+        )
+    return rows
+
+
+def markdown(rows: list[dict], root: str) -> str:
+    """The table as markdown, run folders relative to `root`."""
+    lines = [
+        "| task | method | final success (mean +/- std) | seeds | env steps per seed | "
+        "targets (low / high) | mean pull | labelling | card | date | training (s) | run |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        run = os.path.relpath(r["run"], root)
+        lines.append(
+            f"| {r['task']} | {r['variant']} | "
+            f"{r['final_success_mean']:.2f} +/- {r['final_success_std']:.2f} | {r['seeds']} | "
+            f"{r['env_steps']:,} | {r['targets']} | {r['mean pull']} | {r['labelling']} | "
+            f"{r['card']} | {r['date']} | {r['wall_time_s']:,.0f} | `{run}` |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def write_figures(entries: list[Entry], out: str) -> list[str]:
+    """`out/<task>/methods.png` per task, one curve per entry; the paths written (none without
+    matplotlib)."""
+    written = []
+    for task in dict.fromkeys(e.task for e in entries):
+        mine = [e for e in entries if e.task == task]
+        only: dict[str, set[str]] = {}
+        for e in mine:  # a folder of several vmapped variants may stand for some of them only
+            only.setdefault(e.run, set()).add(e.variant)
+        path = os.path.join(out, task, "methods.png")
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        title = f"{task}: one run per method (methods.md)"
+        if plots.success_plot(list(only), path, title=title, only=only):
+            written.append(path)
+    return written
+
+
+def run(manifest: str, out: str | None) -> int:
+    """Writes the figures and `methods.md` / `methods.json` into `out` (the manifest's folder
+    by default) and prints the table."""
+    entries = load_manifest(manifest)
+    out = out or os.path.dirname(os.path.abspath(manifest))
+    rows = table_rows(entries)
+    text = markdown(rows, out)
+    os.makedirs(out, exist_ok=True)
+    with open(os.path.join(out, "methods.md"), "w") as f:
+        f.write(text)
+    with open(os.path.join(out, "methods.json"), "w") as f:
+        rel = [{**r, "run": os.path.relpath(r["run"], out)} for r in rows]
+        json.dump(rel, f, indent=1)
+    written = write_figures(entries, out)
+    print(text, end="")
+    print(f"wrote {os.path.join(out, 'methods.md')} and {len(written)} figure(s) under {out}")
+    return 0

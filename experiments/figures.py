@@ -2,10 +2,11 @@
 of every method's final success, from the runs a manifest names.
 
 The manifest (`experiments/results/figures.json`) names, per task, the run folder that stands
-for each method: RESULTS.md has many runs of one method (settings tried, cards, paces), and the
-figures draw one of each. Every number in the table is read from the runs' metrics and configs;
-the settings columns say where a run's differ from another's (target pace, mean pull,
-labelling), so a method that has not run with today's defaults shows it.
+for each method and the date it ran: RESULTS.md has many runs of one method (settings tried,
+cards, paces), and the figures draw one of each. Every other entry of the table is read from
+the runs' metrics and configs; the settings columns say where a run's differ from another's
+(target pace, mean pull, labelling, a budget cut short), so a method that has not run with
+today's defaults shows it. Each method keeps its colour in every task's figure.
 
     piper-jax figures                     # experiments/results/figures.json, written beside it
     piper-jax figures --manifest M.json --out DIR
@@ -21,7 +22,10 @@ from experiments import plots, report
 from experiments.config_history import config_as_run
 from experiments.errors import UsageError
 
-DEFAULT_MANIFEST = os.path.join("experiments", "results", "figures.json")
+# beside this file, so the command works from any folder of a checkout
+DEFAULT_MANIFEST = os.path.join(
+    os.path.dirname(os.path.abspath(__file__)), "results", "figures.json"
+)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -41,67 +45,82 @@ def load_manifest(path: str) -> list[Entry]:
         raise UsageError(f"{path!r}: no such manifest")
     with open(path) as f:
         try:
-            tasks = json.load(f)["tasks"]
-        except (json.JSONDecodeError, KeyError) as err:
-            raise UsageError(f"{path!r}: not a figures manifest ({err})") from None
+            tasks = json.load(f)
+        except json.JSONDecodeError as err:
+            raise UsageError(f"{path!r}: not JSON ({err})") from None
+    if not isinstance(tasks, dict) or not isinstance(tasks.get("tasks"), dict):
+        raise UsageError(f'{path!r}: no "tasks" object (task -> list of entries)')
     root = os.path.dirname(os.path.abspath(path))
     entries = []
-    for task, items in tasks.items():
+    for task, items in tasks["tasks"].items():
         seen = set()
-        for item in items:
-            missing = {"variant", "run", "date"} - set(item)
-            if missing:
-                raise UsageError(f"{path!r}: {task} entry {item} lacks {sorted(missing)}")
+        for item in items if isinstance(items, list) else [items]:
+            if not isinstance(item, dict) or {"variant", "run", "date"} - set(item):
+                raise UsageError(f"{path!r}: {task} entry {item!r} is not {{variant, run, date}}")
             variant, run = item["variant"], os.path.join(root, item["run"])
+            where = f"{path!r}: {task}/{variant}: {run!r}"
             if variant in seen:
                 raise UsageError(f"{path!r}: {task} names {variant!r} twice")
             seen.add(variant)
-            if not os.path.isfile(os.path.join(run, "metrics.jsonl")):
-                raise UsageError(f"{path!r}: {task}/{variant}: {item['run']!r} holds no metrics")
+            for name in ("metrics.jsonl", "config.json"):
+                if not os.path.isfile(os.path.join(run, name)):
+                    raise UsageError(f"{where} is no run folder (no {name})")
+            with open(os.path.join(run, "config.json")) as f:
+                ran = json.load(f)["config"]["task"]
+            if ran != task:
+                raise UsageError(f"{where} is a run of {ran!r}, not {task!r}")
             if variant not in plots.drawn_variants(run):
-                raise UsageError(
-                    f"{path!r}: {task}/{variant}: {item['run']!r} holds no {variant!r} rows"
-                )
+                raise UsageError(f"{where} holds no {variant!r} rows")
             entries.append(Entry(task, variant, run, item["date"]))
     return entries
 
 
-def _pace(value) -> str:
+def _pace(value: str | int) -> str:
     """A target pace as the table writes it: the mode's name, or a number of gradient steps."""
     return value if isinstance(value, str) else f"every {value} updates"
 
 
 def run_settings(entry: Entry) -> dict[str, str]:
     """What set the entry's run apart: its target paces, its pull on the low level's pre-tanh
-    means and its labelling, as the run's config.json recorded them ("-" where the method has
-    no such part)."""
-    from piper_jax.config import HIERARCHICAL, PREFERENCE_VARIANTS
+    means, its labelling and its budget, as the run's config.json recorded them ("-" where the
+    method has no such part)."""
+    from piper_jax.config import TrainConfig
 
     with open(os.path.join(entry.run, "config.json")) as f:
         record = json.load(f)
     config = config_as_run(record["config"])
+    parts = TrainConfig(variant=entry.variant)  # which parts the method has, not its settings
     low, high = config.get("polyak_every", "step"), config.get("high_polyak_every")
-    paced_high = entry.variant in HIERARCHICAL or entry.variant in PREFERENCE_VARIANTS
+    high = _pace(low if high is None else high)
+    # the low level's (or the flat actor's) pace; RAPS has fixed primitives below its high level
+    low = "-" if parts.primitives else _pace(low)
+    if parts.hierarchical:
+        targets = f"{low} / {high}"
+    elif parts.learns_reward:  # a flat preference learner: its reward model's target
+        targets = f"{low} / {high} (reward model)"
+    else:
+        targets = low
     l2, bound = config.get("low_mean_l2", 0.0), config.get("low_mean_l2_bound", 0.0)
-    if not l2:
+    if parts.primitives:
+        pull = "-"
+    elif not l2:
         pull = "none"
     elif bound:
         pull = f"hinge ({l2:g} beyond {bound:g})"
     else:
         pull = f"L2 {l2:g}"
     hparams = plots.recorded_hparams(record).get(entry.variant)
-    if entry.variant not in PREFERENCE_VARIANTS:
+    if not parts.learns_reward:
         labelling = "-"
     elif hparams is None:  # a folder of several variants from before each one's were written
         labelling = "not recorded"
     else:
-        labelling = f"{hparams['pref_relabel_prob']:.1f}"
+        labelling = str(float(f"{hparams['pref_relabel_prob']:.3g}"))  # float32 0.8 -> "0.8"
     return {
-        "targets": f"{_pace(low)} / {_pace(low if high is None else high)}"
-        if paced_high
-        else _pace(low),
+        "targets": targets,
         "mean pull": pull,
         "labelling": labelling,
+        "budget": config.get("total_env_steps"),
         "card": record.get("device", "?"),
     }
 
@@ -133,19 +152,47 @@ def table_rows(entries: list[Entry]) -> list[dict]:
 def markdown(rows: list[dict], root: str) -> str:
     """The table as markdown, run folders relative to `root`."""
     lines = [
-        "| task | method | final success (mean +/- std) | seeds | env steps per seed | "
-        "targets (low / high) | mean pull | labelling | card | date | training (s) | run |",
+        "| task | method | final success (mean +/- std) | seeds | env steps per seed "
+        "(budget) | targets (low / high) | mean pull | labelling | card | date | "
+        "training (s) | run |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         run = os.path.relpath(r["run"], root)
+        steps = f"{r['env_steps']:,}"
+        if r["budget"] and r["env_steps"] < r["budget"]:  # a run its call's time cut short
+            steps += f" (cut: {r['env_steps'] / r['budget']:.0%} of {r['budget']:,})"
         lines.append(
             f"| {r['task']} | {r['variant']} | "
             f"{r['final_success_mean']:.2f} +/- {r['final_success_std']:.2f} | {r['seeds']} | "
-            f"{r['env_steps']:,} | {r['targets']} | {r['mean pull']} | {r['labelling']} | "
+            f"{steps} | {r['targets']} | {r['mean pull']} | {r['labelling']} | "
             f"{r['card']} | {r['date']} | {r['wall_time_s']:,.0f} | `{run}` |"
         )
+    lines += [
+        "",
+        "Training time is the run's own, after compilation, on a card it may have shared with "
+        "other runs (RESULTS.md and BENCHMARKS.md say which); env steps are per seed, the budget "
+        "the run asked for (a run stops at the first whole training chunk past it).",
+    ]
     return "\n".join(lines) + "\n"
+
+
+def colours() -> dict[str, str]:
+    """variant -> its colour in every figure (matplotlib's tab20 in `piper_jax.VARIANTS`
+    order), so a method keeps its colour from one task's figure to the next."""
+    from piper_jax import VARIANTS
+
+    try:
+        import matplotlib
+        import matplotlib.colors
+    except ImportError:  # success_plot says so and draws nothing
+        return {}
+    tab20 = matplotlib.colormaps["tab20"]  # ten hues, each dark then light
+    # the ten dark shades first, one hue each, then the light ones
+    shade = [(2 * i) % 20 + (2 * i) // 20 for i in range(len(VARIANTS))]
+    return {
+        v: matplotlib.colors.to_hex(tab20(j % 20)) for v, j in zip(VARIANTS, shade, strict=True)
+    }
 
 
 def write_figures(entries: list[Entry], out: str) -> list[str]:
@@ -160,7 +207,7 @@ def write_figures(entries: list[Entry], out: str) -> list[str]:
         path = os.path.join(out, task, "methods.png")
         os.makedirs(os.path.dirname(path), exist_ok=True)
         title = f"{task}: one run per method (methods.md)"
-        if plots.success_plot(list(only), path, title=title, only=only):
+        if plots.success_plot(list(only), path, title=title, only=only, colours=colours()):
             written.append(path)
     return written
 

@@ -140,17 +140,33 @@ def _steps_label(x: float, _pos: int) -> str:
     return f"{x:g}"
 
 
+def plotted_rows(
+    run_dirs: list[str],
+    labels: dict[str, str] | None = None,
+    only: dict[str, set[str]] | None = None,
+) -> list[dict]:
+    """The metrics rows a plot draws, each with its curve's name as its "variant"."""
+    names = legend_names(run_dirs, labels, only)
+    return [
+        {**r, "variant": names[d, r["variant"]]}
+        for d in run_dirs
+        for r in read_metrics(d)
+        if (d, r["variant"]) in names
+    ]
+
+
 def success_plot(
     run_dirs: list[str],
     path: str,
     title: str | None = None,
     labels: dict[str, str] | None = None,
     only: dict[str, set[str]] | None = None,
+    colours: dict[str, str] | None = None,
 ) -> bool:
     """Writes the success plot of one or more runs, one curve per variant, or per label for
     the folders `labels` names (so runs of one variant with different settings can be drawn
-    apart), of the variants `only` keeps where it names a folder; False if matplotlib is
-    missing."""
+    apart), of the variants `only` keeps where it names a folder, in the colours `colours`
+    gives a curve (else matplotlib's cycle); False if matplotlib is missing."""
     try:
         import matplotlib
 
@@ -165,19 +181,15 @@ def success_plot(
             f"piper-jax: warning: {line}; plot them apart or label them (LABEL=DIR) to compare",
             file=sys.stderr,
         )
-    names = legend_names(run_dirs, labels, only)
-    rows = [
-        {**r, "variant": names[d, r["variant"]]}
-        for d in run_dirs
-        for r in read_metrics(d)
-        if (d, r["variant"]) in names
-    ]
-    drawn = sorted(curves(rows).items())
-    many = len(drawn) > 6  # a legend that would cover the curves goes beside them
+    drawn = sorted(curves(plotted_rows(run_dirs, labels, only)).items())
+    many = len(drawn) > 5  # a legend that would cover the curves goes beside them
     fig, ax = plt.subplots(figsize=(7.5 if many else 5.5, 3.5))
+    cycle = len(plt.rcParams["axes.prop_cycle"])
     for i, (variant, (steps, mean, std)) in enumerate(drawn):
-        # the default cycle has 10 colours: past them a curve is dashed, not a repeated colour
-        (line,) = ax.plot(steps, mean, label=variant, linestyle="--" if i >= 10 else "-")
+        style = {"color": colours[variant]} if colours and variant in colours else {}
+        if not style and i >= cycle:  # past the cycle's colours a curve is dashed, not a repeat
+            style["linestyle"] = "--"
+        (line,) = ax.plot(steps, mean, label=variant, **style)
         ax.fill_between(
             steps,
             np.clip(mean - std, 0, 1),

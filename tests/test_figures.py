@@ -9,17 +9,21 @@ from experiments import figures, plots
 from experiments.errors import UsageError
 
 
-def _fake_run(path, task, finals, config=None, hparams=None, device="NVIDIA H200"):
+def _fake_run(path, task, finals, config=None, hparams=None, old_hparams=None):
     """A run folder: `finals` maps variant -> each seed's last success (a first evaluation at
-    0.0 before it); `config` the fields config.json records beside the task."""
+    0.0 before it, 2,000 env steps at the last); `config` the fields config.json records beside
+    the task; `hparams` each variant's, or `old_hparams` the first member's only (as records
+    written before `variant_hparams` existed)."""
     os.makedirs(path)
     record = {
-        "config": {"task": task, **(config or {})},
+        "config": {"task": task, "total_env_steps": 2000, **(config or {})},
         "members": [[v, s] for v, seeds in finals.items() for s in range(len(seeds))],
-        "device": device,
+        "device": "NVIDIA H200",
     }
     if hparams is not None:
         record["variant_hparams"] = hparams
+    if old_hparams is not None:
+        record["hparams"] = old_hparams
     with open(os.path.join(path, "config.json"), "w") as f:
         json.dump(record, f)
     with open(os.path.join(path, "metrics.jsonl"), "w") as f:
@@ -74,8 +78,48 @@ def test_figures_table_and_one_curve_per_method(two_runs):
     text = (out / "methods.md").read_text()
     assert "| push | piper | 0.75 +/- 0.25 | 2 | 2,000 | episode / step |" in text
     assert (out / "push" / "methods.png").exists()  # matplotlib is in the test extra
-    names = plots.legend_names([str(two_runs / "a")], only={str(two_runs / "a"): {"piper"}})
-    assert list(names.values()) == ["piper"]
+    # the figure draws piper alone from folder a, which holds hier too
+    a = str(two_runs / "a")
+    assert {r["variant"] for r in plots.plotted_rows([a], only={a: {"piper"}})} == {"piper"}
+    assert {r["variant"] for r in plots.plotted_rows([a])} == {"piper", "hier"}
+
+
+def test_a_kept_variant_alone_decides_a_pooling_warning(tmp_path):
+    """Two folders' hier differ in settings, but a figure that keeps only piper from one of
+    them pools nothing."""
+    _fake_run(str(tmp_path / "a"), "push", {"piper": [1.0], "hier": [0.0]}, {"num_envs": 32})
+    _fake_run(str(tmp_path / "b"), "push", {"hier": [0.5]}, {"num_envs": 8})
+    a, b = str(tmp_path / "a"), str(tmp_path / "b")
+    assert plots.pooling_conflicts([a, b]) != []
+    assert plots.pooling_conflicts([a, b], only={a: {"piper"}}) == []
+
+
+def test_settings_of_old_records_raps_and_rflat(tmp_path):
+    """A folder of several variants from before each one's hparams were written says so; RAPS
+    has no low-level pace or pull; RFLAT's second pace is its reward model's."""
+    old = {"piper": [0.0], "piper_no_v": [0.0]}
+    _fake_run(str(tmp_path / "old"), "pick_place", old, old_hparams={"pref_relabel_prob": 0.8})
+    _fake_run(str(tmp_path / "raps"), "pick_place", {"raps": [0.0]}, {"polyak_every": "step"})
+    _fake_run(str(tmp_path / "rflat"), "pick_place", {"rflat": [0.0]}, {"polyak_every": 320})
+    entries = [
+        {"variant": "piper", "run": "old", "date": "d"},
+        {"variant": "piper_no_v", "run": "old", "date": "d"},
+        {"variant": "raps", "run": "raps", "date": "d"},
+        {"variant": "rflat", "run": "rflat", "date": "d"},
+    ]
+    path = _manifest(tmp_path, {"pick_place": entries})
+    rows = {r["variant"]: r for r in figures.table_rows(figures.load_manifest(path))}
+    assert rows["piper"]["labelling"] == "0.8"  # float32's 0.800000011920929 as written
+    assert rows["piper_no_v"]["labelling"] == "not recorded"
+    assert (rows["raps"]["targets"], rows["raps"]["mean pull"]) == ("- / step", "-")
+    assert rows["rflat"]["targets"] == "every 320 updates / every 320 updates (reward model)"
+
+
+def test_a_run_cut_short_is_marked(tmp_path):
+    _fake_run(str(tmp_path / "a"), "push", {"flat": [0.5]}, {"total_env_steps": 4000})
+    path = _manifest(tmp_path, {"push": [{"variant": "flat", "run": "a", "date": "d"}]})
+    text = figures.markdown(figures.table_rows(figures.load_manifest(path)), str(tmp_path))
+    assert "| 2,000 (cut: 50% of 4,000) |" in text
 
 
 def test_a_hierarchy_written_before_the_high_pace_shows_one_pace(tmp_path):
@@ -88,15 +132,26 @@ def test_a_hierarchy_written_before_the_high_pace_shows_one_pace(tmp_path):
 @pytest.mark.parametrize(
     "entries, match",
     [
-        ([{"variant": "piper", "run": "missing", "date": "d"}], "holds no metrics"),
+        ([{"variant": "piper", "run": "missing", "date": "d"}], "is no run folder"),
         ([{"variant": "raps", "run": "a", "date": "d"}], "holds no 'raps' rows"),
         ([{"variant": "piper", "run": "a", "date": "d"}] * 2, "names 'piper' twice"),
-        ([{"variant": "piper", "run": "a"}], "lacks"),
+        ([{"variant": "piper", "run": "a"}], "is not {variant, run, date}"),
+        (["a"], "is not {variant, run, date}"),
     ],
 )
 def test_figures_refuses_a_bad_manifest(two_runs, entries, match):
     with pytest.raises(UsageError, match=match):
         figures.load_manifest(_manifest(two_runs, {"push": entries}))
+
+
+def test_figures_refuses_a_run_of_another_task_or_no_tasks(two_runs):
+    entries = [{"variant": "piper", "run": "a", "date": "d"}]
+    with pytest.raises(UsageError, match="is a run of 'push', not 'maze'"):
+        figures.load_manifest(_manifest(two_runs, {"maze": entries}))
+    path = two_runs / "list.json"
+    path.write_text("[]")
+    with pytest.raises(UsageError, match='no "tasks" object'):
+        figures.load_manifest(str(path))
 
 
 def test_the_committed_manifest_names_runs_that_exist():
@@ -118,4 +173,5 @@ def test_figures_command_reports_a_missing_manifest_in_one_line(tmp_path, capsys
     from experiments import cli
 
     assert cli.main(["figures", "--manifest", str(tmp_path / "none.json")]) == 2
-    assert "no such manifest" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "no such manifest" in err and err.count("\n") == 1

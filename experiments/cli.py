@@ -140,7 +140,7 @@ def _cmd_plot(args) -> int:
     dirs, labels = [], {}
     for arg in args.runs:
         label, d = _labelled_run(arg)
-        found = [root for root, _, files in os.walk(d) if "metrics.jsonl" in files]
+        found = [root for root, _, files in os.walk(d) if plots.holds_metrics(files)]
         if not found:
             raise UsageError(f"{d!r} holds no run directory (no metrics.jsonl)")
         dirs.extend(sorted(found))

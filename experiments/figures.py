@@ -62,9 +62,10 @@ def load_manifest(path: str) -> list[Entry]:
             if variant in seen:
                 raise UsageError(f"{path!r}: {task} names {variant!r} twice")
             seen.add(variant)
-            for name in ("metrics.jsonl", "config.json"):
-                if not os.path.isfile(os.path.join(run, name)):
-                    raise UsageError(f"{where} is no run folder (no {name})")
+            if plots.metrics_file(run) is None:
+                raise UsageError(f"{where} is no run folder (no metrics.jsonl)")
+            if not os.path.isfile(os.path.join(run, "config.json")):
+                raise UsageError(f"{where} is no run folder (no config.json)")
             with open(os.path.join(run, "config.json")) as f:
                 ran = json.load(f)["config"]["task"]
             if ran != task:

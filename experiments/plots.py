@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gzip
 import json
 import os
 import sys
@@ -11,10 +12,31 @@ import numpy as np
 
 from experiments.config_history import config_as_run
 
+# A run's metrics as training writes them, and as experiments/results/ keeps them (gzip: the
+# results travel with every device call, whose working tree may hold 64 MiB).
+METRICS_FILES = ("metrics.jsonl", "metrics.jsonl.gz")
+
+
+def metrics_file(run_dir: str) -> str | None:
+    """The path of `run_dir`'s metrics, plain or gzipped; None if it has none."""
+    for name in METRICS_FILES:
+        path = os.path.join(run_dir, name)
+        if os.path.isfile(path):
+            return path
+    return None
+
+
+def holds_metrics(files: list[str]) -> bool:
+    """Whether a folder listing (as `os.walk` gives it) has a run's metrics."""
+    return any(name in files for name in METRICS_FILES)
+
 
 def read_metrics(run_dir: str) -> list[dict]:
-    """The rows of `run_dir/metrics.jsonl`."""
-    with open(os.path.join(run_dir, "metrics.jsonl")) as f:
+    """The rows of `run_dir/metrics.jsonl` (or of its gzipped `metrics.jsonl.gz`)."""
+    path = metrics_file(run_dir)
+    if path is None:
+        raise FileNotFoundError(os.path.join(run_dir, METRICS_FILES[0]))
+    with (gzip.open if path.endswith(".gz") else open)(path, "rt") as f:
         return [json.loads(line) for line in f if line.strip()]
 
 

@@ -1,7 +1,8 @@
 """`piper-jax report`: collect sweeps into `experiments/results/<task>/` with a plot per task and
 a table of final success (mean +/- std over seeds) per task and method.
 
-Only small files are copied (each run's `metrics.jsonl` and `config.json`, never checkpoints).
+Only small files are copied (each run's `metrics.jsonl`, or `metrics.jsonl.gz`, and
+`config.json`, never checkpoints).
 The table also gives each run's wall time (its last metrics row) and the card it ran on.
 
     piper-jax report runs/sweep_a runs/sweep_b --out experiments/results
@@ -21,13 +22,13 @@ from experiments.errors import UsageError
 
 
 def find_runs(roots: list[str]) -> list[str]:
-    """Every run directory (one holding `metrics.jsonl` and `config.json`) under `roots`."""
+    """Every run directory (one holding its metrics and `config.json`) under `roots`."""
     found = []
     for root in roots:
         hits = [
             d
             for d, _, files in os.walk(root)
-            if "metrics.jsonl" in files and "config.json" in files
+            if plots.holds_metrics(files) and "config.json" in files
         ]
         if not hits:
             raise UsageError(f"{root!r} holds no run directory (no metrics.jsonl)")
@@ -106,7 +107,7 @@ def run(roots: list[str], out: str) -> int:
             )
         source[dest] = run_dir
         os.makedirs(dest, exist_ok=True)
-        for f in ("metrics.jsonl", "config.json"):
+        for f in (os.path.basename(plots.metrics_file(run_dir)), "config.json"):
             src, dst = os.path.join(run_dir, f), os.path.join(dest, f)
             if not (os.path.exists(dst) and os.path.samefile(src, dst)):  # report in place
                 shutil.copy(src, dst)

@@ -136,3 +136,29 @@ def test_plot_labels_draw_runs_of_one_variant_apart(tmp_path, capsys):
     assert "warning" not in capsys.readouterr().err
     assert main(["plot", f"={b}", "--out", png]) == 2  # an empty label: a usage error
     assert "empty label" in capsys.readouterr().err
+
+
+def test_gzipped_metrics_read_as_plain(tmp_path):
+    """experiments/results/ keeps metrics gzipped: plot, report and figures read them as they
+    read a run's plain metrics.jsonl."""
+    import gzip
+
+    from experiments import figures, plots
+
+    plain, packed = str(tmp_path / "plain"), str(tmp_path / "packed")
+    _fake_run(plain, "maze", "piper", [1.0, 0.5])
+    _fake_run(packed, "maze", "piper", [1.0, 0.5])
+    src, dst = os.path.join(packed, "metrics.jsonl"), os.path.join(packed, "metrics.jsonl.gz")
+    with open(src, "rb") as f, gzip.open(dst, "wb") as g:
+        g.write(f.read())
+    os.remove(src)
+    assert plots.read_metrics(packed) == plots.read_metrics(plain)
+    assert report.find_runs([packed]) == [packed]
+    assert report.run([packed], str(tmp_path / "out")) == 0
+    assert (tmp_path / "out" / "maze" / "piper" / "metrics.jsonl.gz").exists()
+    manifest = tmp_path / "figures.json"
+    manifest.write_text(
+        json.dumps({"tasks": {"maze": [{"variant": "piper", "run": "packed", "date": "d"}]}})
+    )
+    (row,) = figures.table_rows(figures.load_manifest(str(manifest)))
+    assert row["final_success_mean"] == pytest.approx(0.75)

@@ -107,7 +107,12 @@ def run(roots: list[str], out: str) -> int:
             )
         source[dest] = run_dir
         os.makedirs(dest, exist_ok=True)
-        for f in (os.path.basename(plots.metrics_file(run_dir)), "config.json"):
+        metrics = os.path.basename(plots.metrics_file(run_dir))
+        if not os.path.samefile(run_dir, dest):
+            for other in set(plots.METRICS_FILES) - {metrics}:  # else it would be read instead
+                if os.path.exists(os.path.join(dest, other)):
+                    os.remove(os.path.join(dest, other))
+        for f in (metrics, "config.json"):
             src, dst = os.path.join(run_dir, f), os.path.join(dest, f)
             if not (os.path.exists(dst) and os.path.samefile(src, dst)):  # report in place
                 shutil.copy(src, dst)

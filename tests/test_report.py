@@ -156,6 +156,8 @@ def test_gzipped_metrics_read_as_plain(tmp_path):
     assert report.find_runs([packed]) == [packed]
     assert report.run([packed], str(tmp_path / "out")) == 0
     assert (tmp_path / "out" / "maze" / "piper" / "metrics.jsonl.gz").exists()
+    assert report.run([plain], str(tmp_path / "out")) == 0  # plain over gzipped: one copy left
+    assert not (tmp_path / "out" / "maze" / "piper" / "metrics.jsonl.gz").exists()
     manifest = tmp_path / "figures.json"
     manifest.write_text(
         json.dumps({"tasks": {"maze": [{"variant": "piper", "run": "packed", "date": "d"}]}})

@@ -66,8 +66,7 @@ def load_manifest(path: str) -> list[Entry]:
                 raise UsageError(f"{where} is no run folder (no metrics.jsonl)")
             if not os.path.isfile(os.path.join(run, "config.json")):
                 raise UsageError(f"{where} is no run folder (no config.json)")
-            with open(os.path.join(run, "config.json")) as f:
-                ran = json.load(f)["config"]["task"]
+            ran = report.read_record(run)["config"]["task"]
             if ran != task:
                 raise UsageError(f"{where} is a run of {ran!r}, not {task!r}")
             if variant not in plots.drawn_variants(run):
@@ -87,8 +86,7 @@ def run_settings(entry: Entry) -> dict[str, str]:
     method has no such part)."""
     from piper_jax.config import TrainConfig
 
-    with open(os.path.join(entry.run, "config.json")) as f:
-        record = json.load(f)
+    record = report.read_record(entry.run)
     config = config_as_run(record["config"])
     parts = TrainConfig(variant=entry.variant)  # which parts the method has, not its settings
     low, high = config.get("polyak_every", "step"), config.get("high_polyak_every")
@@ -199,7 +197,7 @@ def colours() -> dict[str, str]:
 def write_figures(entries: list[Entry], out: str) -> list[str]:
     """`out/<task>/methods.png` per task, one curve per entry; the paths written (none without
     matplotlib)."""
-    written = []
+    written, palette = [], colours()
     for task in dict.fromkeys(e.task for e in entries):
         mine = [e for e in entries if e.task == task]
         only: dict[str, set[str]] = {}
@@ -208,7 +206,7 @@ def write_figures(entries: list[Entry], out: str) -> list[str]:
         path = os.path.join(out, task, "methods.png")
         os.makedirs(os.path.dirname(path), exist_ok=True)
         title = f"{task}: one run per method (methods.md)"
-        if plots.success_plot(list(only), path, title=title, only=only, colours=colours()):
+        if plots.success_plot(list(only), path, title=title, only=only, colours=palette):
             written.append(path)
     return written
 

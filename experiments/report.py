@@ -36,7 +36,8 @@ def find_runs(roots: list[str]) -> list[str]:
     return found
 
 
-def _record(run: str) -> dict:
+def read_record(run: str) -> dict:
+    """A run folder's config.json."""
     with open(os.path.join(run, "config.json")) as f:
         return json.load(f)
 
@@ -45,7 +46,7 @@ def summarise(runs: list[str]) -> list[dict]:
     """One row per (task, variant): seeds, final success mean/std, env steps, wall time, card."""
     groups: dict[tuple[str, str], list[tuple[dict, dict]]] = defaultdict(list)
     for run in runs:
-        record = _record(run)
+        record = read_record(run)
         task = record["config"]["task"]
         last: dict[tuple[str, int], dict] = {}
         for row in plots.read_metrics(run):
@@ -93,7 +94,7 @@ def run(roots: list[str], out: str) -> int:
     by_task: dict[str, list[str]] = defaultdict(list)
     source: dict[str, str] = {}  # destination folder -> the run copied there
     for run_dir in runs:
-        record = _record(run_dir)
+        record = read_record(run_dir)
         task = record["config"]["task"]
         name = "+".join(sorted({m[0] for m in record["members"]}))
         host = record.get("host", {"index": 0, "count": 1})

@@ -80,15 +80,13 @@ def _pace(value: str | int) -> str:
     return value if isinstance(value, str) else f"every {value} updates"
 
 
-def run_settings(entry: Entry) -> dict[str, str]:
-    """What set the entry's run apart: its target paces, its pull on the low level's pre-tanh
-    means, its labelling and its budget, as the run's config.json recorded them ("-" where the
-    method has no such part)."""
+def settings(config: dict, variant: str, hparams: dict | None) -> dict[str, str]:
+    """What sets a run of `variant` apart from another: its target paces, its pull on the low
+    level's pre-tanh means and its labelling, from a config as the run recorded it and the
+    variant's hparams (None: not recorded); "-" where the method has no such part."""
     from piper_jax.config import TrainConfig
 
-    record = report.read_record(entry.run)
-    config = config_as_run(record["config"])
-    parts = TrainConfig(variant=entry.variant)  # which parts the method has, not its settings
+    parts = TrainConfig(variant=variant)  # which parts the method has, not its settings
     low, high = config.get("polyak_every", "step"), config.get("high_polyak_every")
     high = _pace(low if high is None else high)
     # the low level's (or the flat actor's) pace; RAPS has fixed primitives below its high level
@@ -108,20 +106,71 @@ def run_settings(entry: Entry) -> dict[str, str]:
         pull = f"hinge ({l2:g} beyond {bound:g})"
     else:
         pull = f"L2 {l2:g}"
-    hparams = plots.recorded_hparams(record).get(entry.variant)
     if not parts.learns_reward:
         labelling = "-"
     elif hparams is None:  # a folder of several variants from before each one's were written
         labelling = "not recorded"
     else:
-        labelling = str(float(f"{hparams['pref_relabel_prob']:.3g}"))  # float32 0.8 -> "0.8"
+        labelling = str(float(f"{float(hparams['pref_relabel_prob']):.3g}"))  # 0.8 in float32
+    return {"targets": targets, "mean pull": pull, "labelling": labelling}
+
+
+def run_settings(entry: Entry) -> dict[str, str]:
+    """The entry's `settings` as its run's config.json recorded them, with its budget and
+    card."""
+    record = report.read_record(entry.run)
+    config = config_as_run(record["config"])
+    hparams = plots.recorded_hparams(record).get(entry.variant)
     return {
-        "targets": targets,
-        "mean pull": pull,
-        "labelling": labelling,
+        **settings(config, entry.variant, hparams),
         "budget": config.get("total_env_steps"),
         "card": record.get("device", "?"),
     }
+
+
+def today_settings(task: str, variant: str) -> dict[str, str]:
+    """`settings` of a run of `variant` on `task` started today with the paper's preset, and
+    the task's budget: what a row is checked against."""
+    from piper_jax.config import default_hparams, task_config
+
+    config = dataclasses.asdict(task_config(task, variant))
+    hparams = {"pref_relabel_prob": default_hparams(task, variant).pref_relabel_prob}
+    return {**settings(config, variant, hparams), "budget": config["total_env_steps"]}
+
+
+# The protocol of #8: every task and method, at least this many seeds.
+PROTOCOL_SEEDS = 5
+
+
+def protocol_gaps(rows: list[dict]) -> dict[str, dict]:
+    """Per task of the protocol (every task, every variant, `PROTOCOL_SEEDS` seeds, the paper's
+    budget, today's defaults): the methods with no run, and for each row that falls short,
+    what differs (settings as run -> as today, too few seeds, a budget cut short)."""
+    from piper_jax import VARIANTS
+    from piper_jax.config import TASK_PRESETS
+
+    gaps: dict[str, dict] = {}
+    for task in TASK_PRESETS:  # the paper's five, in its order
+        mine = {r["variant"]: r for r in rows if r["task"] == task}
+        differs = {}
+        for variant, r in mine.items():
+            today, why = today_settings(task, variant), []
+            for key, name in (
+                ("targets", "targets"),
+                ("mean pull", "pull"),
+                ("labelling", "labels"),
+            ):
+                if r[key] != today[key]:
+                    why.append(f"{name} {r[key]}")
+            if r["seeds"] < PROTOCOL_SEEDS:
+                why.append(f"{r['seeds']} seed" + ("s" if r["seeds"] != 1 else ""))
+            if r["env_steps"] < today["budget"]:
+                why.append(f"cut at {r['env_steps'] / today['budget']:.0%}")
+            if why:
+                differs[variant] = why
+        missing = [v for v in VARIANTS if v not in mine]
+        gaps[task] = {"not run": missing, "differs": differs}
+    return gaps
 
 
 def table_rows(entries: list[Entry]) -> list[dict]:
@@ -172,8 +221,33 @@ def markdown(rows: list[dict], root: str) -> str:
         "Training time is the run's own, after compilation, on a card it may have shared with "
         "other runs (RESULTS.md and BENCHMARKS.md say which); env steps are per seed, the budget "
         "the run asked for (a run stops at the first whole training chunk past it).",
+        "",
+        *gaps_markdown(protocol_gaps(rows)),
     ]
     return "\n".join(lines) + "\n"
+
+
+def gaps_markdown(gaps: dict[str, dict]) -> list[str]:
+    """`protocol_gaps` as a markdown table: per task, the methods with no run and those whose
+    run falls short of the protocol, with how."""
+    from piper_jax.config import TrainConfig
+
+    today = TrainConfig()
+    lines = [
+        f"Against the protocol ({PROTOCOL_SEEDS} seeds, the paper's budget, today's defaults: "
+        f"targets {today.polyak_every} / {today.high_polyak_every}, pull hinge "
+        f"({today.low_mean_l2:g} beyond {today.low_mean_l2_bound:g}), labels as the variant's "
+        "default), what each task still lacks; a setting named is the run's where it differs "
+        "from today's:",
+        "",
+        "| task | not run | run with other settings |",
+        "|---|---|---|",
+    ]
+    for task, gap in gaps.items():
+        missing = ", ".join(gap["not run"]) or "-"
+        differs = "; ".join(f"{v} ({', '.join(why)})" for v, why in gap["differs"].items())
+        lines.append(f"| {task} | {missing} | {differs or '-'} |")
+    return lines
 
 
 def colours() -> dict[str, str]:

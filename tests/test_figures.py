@@ -175,3 +175,26 @@ def test_figures_command_reports_a_missing_manifest_in_one_line(tmp_path, capsys
     assert cli.main(["figures", "--manifest", str(tmp_path / "none.json")]) == 2
     err = capsys.readouterr().err
     assert "no such manifest" in err and err.count("\n") == 1
+
+
+def test_protocol_gaps_name_what_is_missing_and_what_differs(two_runs):
+    """Against the protocol (every variant, 5 seeds, the paper's budget, today's defaults): a
+    method with no run is listed, a run is checked setting by setting against today's."""
+    import piper_jax
+
+    entries = [
+        {"variant": "piper", "run": "a", "date": "d"},
+        {"variant": "flat", "run": "b", "date": "d"},
+    ]
+    rows = figures.table_rows(figures.load_manifest(_manifest(two_runs, {"push": entries})))
+    gaps = figures.protocol_gaps(rows)
+    assert list(gaps) == ["maze", "pick_place", "push", "hollow", "kitchen"]
+    assert gaps["maze"]["not run"] == list(piper_jax.VARIANTS)
+    push = gaps["push"]
+    assert "hier" in push["not run"] and "piper" not in push["not run"]
+    # piper ran with today's settings; only its two seeds and 2,000 of 650,000 steps fall short
+    assert push["differs"]["piper"] == ["2 seeds", "cut at 0%"]
+    assert push["differs"]["flat"][:2] == ["targets step", "pull none"]
+    text = "\n".join(figures.gaps_markdown(gaps))
+    assert "| push | piper_no_v, piper_no_hr, piper_no_target, hier, rflat," in text
+    assert "flat (targets step, pull none, 1 seed, cut at 0%)" in text

@@ -6,7 +6,9 @@ for each method and the date it ran: RESULTS.md has many runs of one method (set
 cards, paces), and the figures draw one of each. Every other entry of the table is read from
 the runs' metrics and configs; the settings columns say where a run's differ from another's
 (target pace, mean pull, labelling, a budget cut short), so a method that has not run with
-today's defaults shows it. Each method keeps its colour in every task's figure.
+today's defaults shows it. Each method keeps its colour in every task's figure. The table ends
+with what the protocol (every task and method, 5 seeds, the paper's budget, today's defaults)
+still lacks per task.
 
     piper-jax figures                     # experiments/results/figures.json, written beside it
     piper-jax figures --manifest M.json --out DIR

@@ -147,7 +147,8 @@ PROTOCOL_SEEDS = 5
 def protocol_gaps(rows: list[dict]) -> dict[str, dict]:
     """Per task of the protocol (every task, every variant, `PROTOCOL_SEEDS` seeds, the paper's
     budget, today's defaults): the methods with no run, and for each row that falls short,
-    what differs (settings as run -> as today, too few seeds, a budget cut short)."""
+    how (each setting that differs from today's, as the run had it; too few seeds; a budget
+    cut short)."""
     from piper_jax import VARIANTS
     from piper_jax.config import TASK_PRESETS
 
@@ -242,7 +243,7 @@ def gaps_markdown(gaps: dict[str, dict]) -> list[str]:
         "default), what each task still lacks; a setting named is the run's where it differs "
         "from today's:",
         "",
-        "| task | not run | run with other settings |",
+        "| task | not run | run, short of the protocol |",
         "|---|---|---|",
     ]
     for task, gap in gaps.items():

@@ -82,7 +82,7 @@ def _pace(value: str | int) -> str:
     return value if isinstance(value, str) else f"every {value} updates"
 
 
-def settings(config: dict, variant: str, hparams: dict | None) -> dict[str, str]:
+def setting_columns(config: dict, variant: str, hparams: dict | None) -> dict[str, str]:
     """What sets a run of `variant` apart from another: its target paces, its pull on the low
     level's pre-tanh means and its labelling, from a config as the run recorded it and the
     variant's hparams (None: not recorded); "-" where the method has no such part."""
@@ -118,26 +118,26 @@ def settings(config: dict, variant: str, hparams: dict | None) -> dict[str, str]
 
 
 def run_settings(entry: Entry) -> dict[str, str]:
-    """The entry's `settings` as its run's config.json recorded them, with its budget and
+    """The entry's `setting_columns` as its run's config.json recorded them, with its budget and
     card."""
     record = report.read_record(entry.run)
     config = config_as_run(record["config"])
     hparams = plots.recorded_hparams(record).get(entry.variant)
     return {
-        **settings(config, entry.variant, hparams),
+        **setting_columns(config, entry.variant, hparams),
         "budget": config.get("total_env_steps"),
         "card": record.get("device", "?"),
     }
 
 
 def today_settings(task: str, variant: str) -> dict[str, str]:
-    """`settings` of a run of `variant` on `task` started today with the paper's preset, and
+    """`setting_columns` of a run of `variant` on `task` started today with the paper's preset, and
     the task's budget: what a row is checked against."""
     from piper_jax.config import default_hparams, task_config
 
     config = dataclasses.asdict(task_config(task, variant))
     hparams = {"pref_relabel_prob": default_hparams(task, variant).pref_relabel_prob}
-    return {**settings(config, variant, hparams), "budget": config["total_env_steps"]}
+    return {**setting_columns(config, variant, hparams), "budget": config["total_env_steps"]}
 
 
 # The protocol of #8: every task and method, at least this many seeds.
@@ -233,13 +233,10 @@ def markdown(rows: list[dict], root: str) -> str:
 def gaps_markdown(gaps: dict[str, dict]) -> list[str]:
     """`protocol_gaps` as a markdown table: per task, the methods with no run and those whose
     run falls short of the protocol, with how."""
-    from piper_jax.config import TrainConfig
-
-    today = TrainConfig()
+    today = today_settings("maze", "piper")  # the paces and pull every hierarchy starts with
     lines = [
         f"Against the protocol ({PROTOCOL_SEEDS} seeds, the paper's budget, today's defaults: "
-        f"targets {today.polyak_every} / {today.high_polyak_every}, pull hinge "
-        f"({today.low_mean_l2:g} beyond {today.low_mean_l2_bound:g}), labels as the variant's "
+        f"targets {today['targets']}, pull {today['mean pull']}, labels as the variant's "
         "default), what each task still lacks; a setting named is the run's where it differs "
         "from today's:",
         "",

@@ -121,6 +121,23 @@ def test_seeds_differ_and_vmap_runs(hier_maze):
     assert not np.allclose(states.low_buffer.data.action[0], states.low_buffer.data.action[1])
 
 
+def test_first_chunk_does_not_depend_on_the_budget(hier_maze):
+    """The budget sizes the ring buffer, nothing a chunk does: one seed's first chunk under a
+    budget of one chunk (a ring it fills exactly) equals it under two, bit for bit on the CPU."""
+    trainer, hp = hier_maze
+    short = pj.make_train(tiny("maze", "hier", chunks=1, env_overrides=MAZE_EASY))
+    key = jax.random.PRNGKey(3)
+    long_state, long_metrics = jax.jit(trainer.run_chunk)(jax.jit(trainer.init)(key, hp))
+    short_state, short_metrics = jax.jit(short.run_chunk)(jax.jit(short.init)(key, hp))
+    capacity = short_state.low_buffer.data.action.shape[0]
+    assert long_state.low_buffer.data.action.shape[0] == 2 * capacity
+    for a, b in [(long_state.low, short_state.low), (long_state.high, short_state.high)]:
+        for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
+            np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    for name in ("eval_success", "low/critic_loss", "high/critic_loss"):
+        np.testing.assert_array_equal(long_metrics[name], short_metrics[name])
+
+
 def test_run_chunk_compiles_once(hier_maze):
     trainer, hp = hier_maze
     traces = []

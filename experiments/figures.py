@@ -247,7 +247,38 @@ def gaps_markdown(gaps: dict[str, dict]) -> list[str]:
         missing = ", ".join(gap["not run"]) or "-"
         differs = "; ".join(f"{v} ({', '.join(why)})" for v, why in gap["differs"].items())
         lines.append(f"| {task} | {missing} | {differs or '-'} |")
+    fill = fill_commands(gaps)
+    if fill:
+        lines += [
+            "",
+            "The GPU calls that would close them, per task, the methods not run first (a "
+            "comma-joined group is one vmapped program; set `REPRODUCE_TIMEOUT` and "
+            "`REPRODUCE_MEM` as RESULTS.md's What is next says):",
+            "",
+            *(f"- `{command}`" for command in fill),
+        ]
     return lines
+
+
+def reproduce_groups(variants: list[str]) -> str:
+    """`variants` as `gpu_bench.sh reproduce` groups: PIPER and its ablations, which differ only
+    in hyper-parameters, vmapped into one program; every other method a process of its own."""
+    from piper_jax.config import PIPER_VARIANTS
+
+    piper = [v for v in variants if v in PIPER_VARIANTS]
+    return " ".join(([",".join(piper)] if piper else []) + [v for v in variants if v not in piper])
+
+
+def fill_commands(gaps: dict[str, dict]) -> list[str]:
+    """One `gpu_bench.sh reproduce` line per task and kind of gap (methods not run, then runs
+    short of the protocol) that would run them at the protocol's size with today's defaults."""
+    commands = []
+    for kind in ("not run", "differs"):
+        for task, gap in gaps.items():
+            if gap[kind]:
+                groups = reproduce_groups(list(gap[kind]))
+                commands.append(f'bash experiments/gpu_bench.sh reproduce {task} "{groups}"')
+    return commands
 
 
 def colours() -> dict[str, str]:

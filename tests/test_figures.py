@@ -198,3 +198,10 @@ def test_protocol_gaps_name_what_is_missing_and_what_differs(two_runs):
     text = "\n".join(figures.gaps_markdown(gaps))
     assert "| push | piper_no_v, piper_no_hr, piper_no_target, hier, rflat," in text
     assert "flat (targets step, pull none, 1 seed, cut at 0%)" in text
+    # the calls that close the gaps: the missing PIPER ablations as one vmapped group
+    commands = figures.fill_commands(gaps)
+    assert commands[0].startswith('bash experiments/gpu_bench.sh reproduce maze "piper,')
+    missing_push = next(c for c in commands if " push " in c)
+    assert '"piper_no_v,piper_no_hr,piper_no_target hier rflat sac_dense' in missing_push
+    assert commands[-1] == 'bash experiments/gpu_bench.sh reproduce push "piper flat"'
+    assert f"- `{commands[-1]}`" in text

@@ -6,6 +6,10 @@ import importlib.metadata
 import os
 
 _FUSION_FLAG = "--xla_cpu_use_fusion_emitters=false"
+# XLA:GPU's atomics-based scatters and reductions (and its autotuner's kernel choice) make two
+# runs of one key differ in the last bits, which an RL run amplifies into different curves;
+# this flag makes the GPU's ops deterministic at some speed cost. The CPU is deterministic.
+DETERMINISTIC_FLAG = "--xla_gpu_deterministic_ops=true"
 
 
 def _jax_version() -> tuple[int, ...]:
@@ -23,17 +27,25 @@ def default_cache_dir() -> str:
     )
 
 
-def configure(cache_dir: str | None = None) -> None:
-    """Sets the CPU XLA flag MJX needs on jax < 0.11 and turns on the compilation cache.
+def _add_xla_flag(flag: str) -> None:
+    flags = os.environ.get("XLA_FLAGS", "")
+    if flag not in flags.split():
+        os.environ["XLA_FLAGS"] = f"{flags} {flag}".strip()
+
+
+def configure(cache_dir: str | None = None, deterministic: bool = False) -> None:
+    """Sets the CPU XLA flag MJX needs on jax < 0.11, the GPU's deterministic ops if asked, and
+    turns on the compilation cache.
 
     On jax 0.10's CPU backend, MJX on a deep body tree (the kitchen arm) compiles to code that is
     exponentially slow unless the fusion emitters are off; jax 0.11+ aborts on that flag as
-    unknown, so it is set by version. Call before the first JAX computation.
+    unknown, so it is set by version. Call before the first JAX computation: XLA reads its
+    flags when the backend starts.
     """
     if _jax_version() < (0, 11):
-        flags = os.environ.get("XLA_FLAGS", "")
-        if _FUSION_FLAG not in flags:
-            os.environ["XLA_FLAGS"] = f"{flags} {_FUSION_FLAG}".strip()
+        _add_xla_flag(_FUSION_FLAG)
+    if deterministic:
+        _add_xla_flag(DETERMINISTIC_FLAG)
     import jax
 
     cache = cache_dir or default_cache_dir()

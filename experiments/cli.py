@@ -8,6 +8,7 @@ checkpoint, an unknown --set key) is reported as one line on stderr with exit co
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 
@@ -157,6 +158,12 @@ def _cmd_report(args) -> int:
     return report.run(args.runs, args.out)
 
 
+def _cmd_compare(args) -> int:
+    from experiments import compare_runs
+
+    return compare_runs.run(args.run_a, args.run_b, args.tolerance)
+
+
 def _cmd_figures(args) -> int:
     from experiments import figures
 
@@ -224,6 +231,12 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--overwrite", action="store_true", help="replace an existing --out")
     p.add_argument(
+        "--deterministic",
+        action="store_true",
+        help="deterministic GPU ops (XLA's --xla_gpu_deterministic_ops): one key, one curve, "
+        "at some speed cost; the CPU is deterministic without it (a resume keeps it)",
+    )
+    p.add_argument(
         "--tensorboard",
         action="store_true",
         help="also write TensorBoard event files under DIR/tensorboard/",
@@ -290,6 +303,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="default: the manifest's folder")
     p.set_defaults(fn=_cmd_figures)
 
+    p = sub.add_parser(
+        "compare", help="do two runs' metrics agree? the first row where they part (exit 1)"
+    )
+    p.add_argument("run_a", metavar="A")
+    p.add_argument("run_b", metavar="B")
+    p.add_argument(
+        "--tolerance", type=float, default=0.0, help="largest difference that counts as equal"
+    )
+    p.set_defaults(fn=_cmd_compare)
+
     p = sub.add_parser("render", help="render one evaluation episode of a run (gif or mp4)")
     p.add_argument("--run", required=True)
     p.add_argument("--out", required=True)
@@ -321,6 +344,29 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _wants_determinism(args) -> bool:
+    """`--deterministic`, or a resumed run that was started with it (read from its config.json
+    before JAX starts, as the flag must be)."""
+    if getattr(args, "deterministic", False):
+        return True
+    resumed = getattr(args, "resume", None) if args.command == "train" else None
+    resumed = resumed or (getattr(args, "run", None) if args.command == "resume" else None)
+    if not resumed:
+        return False
+    import glob
+
+    # one host's run is DIR/config.json, several hosts' DIR/host<i>/config.json
+    paths = [
+        os.path.join(resumed, "config.json"),
+        *glob.glob(os.path.join(resumed, "host*", "config.json")),
+    ]
+    for path in paths:
+        if os.path.isfile(path):
+            with open(path) as f:
+                return bool(json.load(f).get("deterministic", False))
+    return False
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.command == "render":
@@ -337,7 +383,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     from envs_mjx import _jax_setup
 
-    _jax_setup.configure()
+    _jax_setup.configure(deterministic=_wants_determinism(args))
     from experiments import distributed
 
     distributed.initialize_from_env()  # before anything touches a device

@@ -11,6 +11,8 @@
 #   collapse -> pick-and-place HIER runs that each change one suspect of the actor collapse
 #               (15 files with gpu.txt: pack them)
 #   precision -> PIPER on the easy maze at the paper's sizes in TF32, float32 and bfloat16
+#   replay [TASK [VARIANT]] -> one short run four times, twice with --deterministic: does one
+#               key give one curve on the card, and at what cost (piper-jax compare)
 #   evidence -> reproduce maze "piper hier" with an evaluation every 36k env steps
 #               (EVIDENCE_VARIANTS="piper" runs only those, each group its own process)
 #   detach MODE ... / await SECONDS -> run a measurement longer than one call, then follow it
@@ -161,6 +163,30 @@ case "$what" in
     done
     wait
     ;;
+  replay)
+    # `replay [TASK [VARIANT]]`: is one key one curve on this card, and what does
+    # --deterministic cost? A short paper-size run (seeds 0-1, 32 envs per seed, REPLAY_STEPS env
+    # steps, an evaluation every REPLAY_EVERY) four times, one process after another: twice as
+    # is, twice with --deterministic. `piper-jax compare` says where each pair first parts (and
+    # where the two settings do); the logs' "compiled in" and progress lines give the flag's
+    # cost. The second run of a pair reads the first's compiled program from the persistent
+    # cache, as a rerun on one machine would. Brings back OUT/replay.tgz and the comparisons.
+    task=${1:-maze}; variant=${2:-piper}; shift $(( $# < 2 ? $# : 2 ))
+    for run in plain plain_again deterministic deterministic_again; do
+      flag=; [[ $run == deterministic* ]] && flag=--deterministic
+      python3 -m experiments train --task "$task" --variant "$variant" --preset paper \
+        --seeds 0 1 --num-envs 32 --total-steps "${REPLAY_STEPS:-72000}" \
+        --eval-every "${REPLAY_EVERY:-36000}" --eval-episodes 50 \
+        --checkpoint-every 1000000000 --overwrite --out "/tmp/replay/$run" $flag "$@" \
+        >"$out/replay_$run.log" 2>&1
+    done
+    for pair in "plain plain_again" "deterministic deterministic_again" "plain deterministic"; do
+      read -r a b <<<"$pair"
+      echo "== $a vs $b" | tee -a "$out/replay_compare.txt"
+      python3 -m experiments compare "/tmp/replay/$a" "/tmp/replay/$b" 2>&1 \
+        | grep -v warp | tee -a "$out/replay_compare.txt"
+    done
+    small_files /tmp/replay | tar czf "$out/replay.tgz" --null -T - ;;
   series)
     # `series 'STEP' ...`: each STEP a shell command line, run in turn (eval'd, so a step may
     # set variables and run modes side by side: 'A=1 $GPU_BENCH precision & $GPU_BENCH

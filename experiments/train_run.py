@@ -218,6 +218,7 @@ def run(args) -> int:
         "preset": args.preset,
         "checkpoint_every": getattr(args, "checkpoint_every", None),
         "tensorboard": bool(getattr(args, "tensorboard", False)),
+        **xla_record(args),
         "num_chunks": trainer.num_chunks,
         "env_steps_per_chunk": trainer.env_steps_per_chunk,
         # the env's whole config, defaults included: a later change of a default (the maze's
@@ -271,6 +272,15 @@ def _refuse_changed_hparam_defaults(out: str, record: dict, hparams: pj.HParams)
             f"cannot resume {out!r}: hparam defaults changed since it was written ({what}); "
             f"a new run with {sets} repeats the old settings"
         )
+
+
+def xla_record(args) -> dict:
+    """What XLA ran with, for config.json: `--deterministic` (a resume reads it back before JAX
+    starts) and the process's XLA_FLAGS."""
+    return {
+        "deterministic": bool(getattr(args, "deterministic", False)),
+        "xla_flags": os.environ.get("XLA_FLAGS", ""),
+    }
 
 
 def resume(out: str, args=None) -> int:

@@ -112,6 +112,38 @@ def test_resume_after_sigkill_matches_uninterrupted(full_run, tmp_path):
     res = cli("resume", "--run", out)
     assert res.returncode == 0, res.stderr
     assert rows(out) == rows(full_run[0])
+    assert main(["compare", out, full_run[0]]) == 0  # the CPU: one key, one curve, bit for bit
+
+
+def test_deterministic_reaches_xla_is_recorded_and_kept_by_resume(tmp_path, monkeypatch):
+    """`--deterministic` adds XLA's flag once, config.json records it, and a resume of that run
+    (one host's folder or several hosts') asks for it again before JAX starts."""
+    from envs_mjx import _jax_setup
+    from experiments import cli as cli_module
+    from experiments import train_run
+
+    def wants(*argv):
+        return cli_module._wants_determinism(cli_module.build_parser().parse_args(argv))
+
+    flag = _jax_setup.DETERMINISTIC_FLAG
+    monkeypatch.setenv("XLA_FLAGS", "--xla_force_host_platform_device_count=1")
+    assert wants("train", "--deterministic") and not wants("train")
+    for _ in range(2):
+        _jax_setup._add_xla_flag(flag)
+    assert os.environ["XLA_FLAGS"].split() == ["--xla_force_host_platform_device_count=1", flag]
+    record = train_run.xla_record(
+        cli_module.build_parser().parse_args(["train", "--deterministic"])
+    )
+    assert record == {"deterministic": True, "xla_flags": os.environ["XLA_FLAGS"]}
+    one, several = tmp_path / "one", tmp_path / "several" / "host0"
+    for d in (one, several):
+        d.mkdir(parents=True)
+        (d / "config.json").write_text(json.dumps(record))
+    assert wants("resume", "--run", str(one)) and wants("train", "--resume", str(one))
+    assert wants("resume", "--run", str(tmp_path / "several"))
+    (one / "config.json").write_text(json.dumps({"deterministic": False}))
+    assert not wants("resume", "--run", str(one))
+    assert not wants("resume", "--run", str(tmp_path / "none"))  # resume itself reports it
 
 
 def test_sigint_saves_and_exits_zero(tmp_path):

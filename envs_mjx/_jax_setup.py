@@ -33,6 +33,13 @@ def _add_xla_flag(flag: str) -> None:
         os.environ["XLA_FLAGS"] = f"{flags} {flag}".strip()
 
 
+def xla_record() -> dict:
+    """What XLA runs with, for a run's config.json: whether the GPU's ops are deterministic (a
+    resume asks for them again) and the process's XLA_FLAGS."""
+    flags = os.environ.get("XLA_FLAGS", "")
+    return {"deterministic": DETERMINISTIC_FLAG in flags.split(), "xla_flags": flags}
+
+
 def configure(cache_dir: str | None = None, deterministic: bool = False) -> None:
     """Sets the CPU XLA flag MJX needs on jax < 0.11, the GPU's deterministic ops if asked, and
     turns on the compilation cache.

@@ -1,5 +1,5 @@
-"""The `piper-jax` command line: train, sweep, eval, resume, plot, report, figures, render,
-export, demo, bench, tasks, variants.
+"""The `piper-jax` command line: train, sweep, eval, resume, plot, report, figures, compare,
+render, export, demo, bench, tasks, variants.
 
 Bad input (unknown task or variant, bad numbers, duplicate seeds, an existing --out, a corrupt
 checkpoint, an unknown --set key) is reported as one line on stderr with exit code 2.
@@ -30,6 +30,16 @@ def _positive_int(text: str) -> int:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
     if value <= 0:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+    return value
+
+
+def _non_negative_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not value >= 0:  # NaN too
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {value}")
     return value
 
 
@@ -309,7 +319,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("run_a", metavar="A")
     p.add_argument("run_b", metavar="B")
     p.add_argument(
-        "--tolerance", type=float, default=0.0, help="largest difference that counts as equal"
+        "--tolerance",
+        type=_non_negative_float,
+        default=0.0,
+        help="largest difference that counts as equal",
     )
     p.set_defaults(fn=_cmd_compare)
 
@@ -355,15 +368,20 @@ def _wants_determinism(args) -> bool:
         return False
     import glob
 
-    # one host's run is DIR/config.json, several hosts' DIR/host<i>/config.json
+    # one host's run is DIR/config.json, several hosts' DIR/host<i>/config.json; a file that
+    # cannot be read is left for `resume` to report in one line
     paths = [
         os.path.join(resumed, "config.json"),
-        *glob.glob(os.path.join(resumed, "host*", "config.json")),
+        *sorted(glob.glob(os.path.join(glob.escape(resumed), "host*", "config.json"))),
     ]
     for path in paths:
         if os.path.isfile(path):
-            with open(path) as f:
-                return bool(json.load(f).get("deterministic", False))
+            try:
+                with open(path) as f:
+                    record = json.load(f)
+            except (OSError, ValueError):
+                return False
+            return isinstance(record, dict) and bool(record.get("deterministic", False))
     return False
 
 

@@ -33,8 +33,19 @@ class Comparison:
     first: tuple[Row, str, float, float] | None
 
 
-def _keyed(rows: list[dict]) -> dict[Row, dict]:
-    return {tuple(r[k] for k in KEY): r for r in rows}
+def _keyed(rows: list[dict], name: str = "a run") -> dict[Row, dict]:
+    """Rows by (env steps, variant, seed); a row without them, or one that repeats, is refused
+    (a run's metrics have one row per evaluation and member)."""
+    keyed: dict[Row, dict] = {}
+    for i, r in enumerate(rows):
+        missing = [k for k in KEY if k not in r]
+        if missing:
+            raise UsageError(f"{name}: metrics row {i + 1} has no {', '.join(missing)}")
+        key = tuple(r[k] for k in KEY)
+        if key in keyed:
+            raise UsageError(f"{name}: two metrics rows for {key[1]} seed {key[2]} at {key[0]:,}")
+        keyed[key] = r
+    return keyed
 
 
 def _difference(x, y) -> float:
@@ -47,9 +58,11 @@ def _difference(x, y) -> float:
     return 0.0 if x == y else math.inf
 
 
-def compare(rows_a: list[dict], rows_b: list[dict], tolerance: float = 0.0) -> Comparison:
+def compare(
+    rows_a: list[dict], rows_b: list[dict], tolerance: float = 0.0, names=("A", "B")
+) -> Comparison:
     """The two runs' rows matched by (env steps, variant, seed), compared metric by metric."""
-    a, b = _keyed(rows_a), _keyed(rows_b)
+    a, b = _keyed(rows_a, names[0]), _keyed(rows_b, names[1])
     common = sorted(a.keys() & b.keys())
     largest: dict[str, float] = {}
     first = None
@@ -71,10 +84,16 @@ def run(run_a: str, run_b: str, tolerance: float = 0.0) -> int:
     try:
         rows_a, rows_b = read_metrics(run_a), read_metrics(run_b)
     except FileNotFoundError as err:
-        raise UsageError(f"no metrics in {err.args[0]!r}") from None
-    c = compare(rows_a, rows_b, tolerance)
+        raise UsageError(f"no metrics in {err.args[0]!r} (compare takes two run folders)") from None
+    for run, rows in ((run_a, rows_a), (run_b, rows_b)):
+        if not rows:
+            raise UsageError(f"no metrics rows in {run!r}")
+    c = compare(rows_a, rows_b, tolerance, (run_a, run_b))
     print(f"{c.common} rows in both, {c.only_a} only in {run_a}, {c.only_b} only in {run_b}")
-    if c.first is None:
+    if c.first is None and (c.only_a or c.only_b or not c.common):
+        what = "the rows they share agree" if c.common else "no rows in common"
+        print(f"{what}, but the runs hold different rows")
+    elif c.first is None:
         print("identical" if not any(c.largest.values()) else f"agree within {tolerance:g}")
     else:
         (steps, variant, seed), name, x, y = c.first
@@ -83,4 +102,4 @@ def run(run_a: str, run_b: str, tolerance: float = 0.0) -> int:
         )
         worst = sorted(c.largest.items(), key=lambda kv: -kv[1])[:5]
         print("largest differences: " + ", ".join(f"{k} {v:.3g}" for k, v in worst if v > 0))
-    return 0 if c.first is None and not (c.only_a or c.only_b) else 1
+    return 0 if c.first is None and c.common and not (c.only_a or c.only_b) else 1

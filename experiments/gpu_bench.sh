@@ -170,15 +170,22 @@ case "$what" in
     # is, twice with --deterministic. `piper-jax compare` says where each pair first parts (and
     # where the two settings do); the logs' "compiled in" and progress lines give the flag's
     # cost. The second run of a pair reads the first's compiled program from the persistent
-    # cache, as a rerun on one machine would. Brings back OUT/replay.tgz and the comparisons.
-    task=${1:-maze}; variant=${2:-piper}; shift $(( $# < 2 ? $# : 2 ))
+    # cache, as a rerun on one machine would, so a pair's difference is the card's run-to-run
+    # nondeterminism with the same kernels (not a new autotuning). Extra arguments (after TASK
+    # and VARIANT, or instead of them) go to every run. Brings back OUT/replay.tgz and the
+    # comparisons.
+    task=maze; variant=piper  # TASK and VARIANT unless the first arguments are options
+    if [[ $# -gt 0 && $1 != -* ]]; then task=$1; shift; fi
+    if [[ $# -gt 0 && $1 != -* ]]; then variant=$1; shift; fi
+    rm -rf /tmp/replay  # a warm machine's earlier replay must not be compared or packed
     for run in plain plain_again deterministic deterministic_again; do
       flag=; [[ $run == deterministic* ]] && flag=--deterministic
       python3 -m experiments train --task "$task" --variant "$variant" --preset paper \
         --seeds 0 1 --num-envs 32 --total-steps "${REPLAY_STEPS:-72000}" \
         --eval-every "${REPLAY_EVERY:-36000}" --eval-episodes 50 \
-        --checkpoint-every 1000000000 --overwrite --out "/tmp/replay/$run" $flag "$@" \
+        --checkpoint-every 1000000000 --out "/tmp/replay/$run" $flag "$@" \
         >"$out/replay_$run.log" 2>&1
+      echo "$run: exit $?" | tee -a "$out/replay_compare.txt"
     done
     for pair in "plain plain_again" "deterministic deterministic_again" "plain deterministic"; do
       read -r a b <<<"$pair"
@@ -222,7 +229,7 @@ case "$what" in
       nvidia-smi --query-gpu=utilization.gpu,memory.used --format=csv
       # What it has measured so far (reproduce's and precision's run folders), in case the
       # machine goes back.
-      small_files /tmp/reproduce_* /tmp/precision_* \
+      small_files /tmp/reproduce_* /tmp/precision_* /tmp/replay \
         | tar czf "$out/partial.tgz" --null -T - "$stage" 2>/dev/null
     else
       end=$(cat "$stage/detached_end" 2>/dev/null || date -u +%s)

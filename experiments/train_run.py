@@ -24,6 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import piper_jax as pj
+from envs_mjx import _jax_setup
 from experiments import distributed, plots, run_dir
 from experiments.errors import UsageError
 from experiments.run_dir import Checkpoints
@@ -218,7 +219,7 @@ def run(args) -> int:
         "preset": args.preset,
         "checkpoint_every": getattr(args, "checkpoint_every", None),
         "tensorboard": bool(getattr(args, "tensorboard", False)),
-        **xla_record(args),
+        **_jax_setup.xla_record(),
         "num_chunks": trainer.num_chunks,
         "env_steps_per_chunk": trainer.env_steps_per_chunk,
         # the env's whole config, defaults included: a later change of a default (the maze's
@@ -274,15 +275,6 @@ def _refuse_changed_hparam_defaults(out: str, record: dict, hparams: pj.HParams)
         )
 
 
-def xla_record(args) -> dict:
-    """What XLA ran with, for config.json: `--deterministic` (a resume reads it back before JAX
-    starts) and the process's XLA_FLAGS."""
-    return {
-        "deterministic": bool(getattr(args, "deterministic", False)),
-        "xla_flags": os.environ.get("XLA_FLAGS", ""),
-    }
-
-
 def resume(out: str, args=None) -> int:
     """`piper-jax resume --run DIR`: continues from the last checkpoint, same config."""
     out = distributed.host().run_dir(out)
@@ -304,6 +296,9 @@ def resume(out: str, args=None) -> int:
             fields.append("seeds")
         if fields:
             raise UsageError(f"cannot resume {out!r} with a different config: {', '.join(fields)}")
+    if getattr(args, "deterministic", False) and not record.get("deterministic", False):
+        # the chunks after the resume would differ in kind from those before, unrecorded
+        raise UsageError(f"cannot resume {out!r} with a different config: deterministic")
     trainer = pj.make_train(cfg)
     env_now = run_dir.env_config_to_json(trainer.env)
     if "env" in record and record["env"] != env_now:

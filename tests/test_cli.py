@@ -77,6 +77,7 @@ def test_run_directory_files_and_fields(full_run):
     cfg = json.loads(Path(os.path.join(out, "config.json")).read_text())
     assert cfg["config"]["task"] == "maze" and cfg["seeds"] == [0, 1]
     assert "jax" in cfg["versions"] and cfg["device"]
+    assert cfg["deterministic"] is False and "xla_flags" in cfg  # what XLA ran with
     assert cfg["variant_hparams"] == {cfg["config"]["variant"]: cfg["hparams"]}
     r = rows(out)
     assert len(r) == 6 * 2  # 6 evaluations x 2 seeds
@@ -115,35 +116,52 @@ def test_resume_after_sigkill_matches_uninterrupted(full_run, tmp_path):
     assert main(["compare", out, full_run[0]]) == 0  # the CPU: one key, one curve, bit for bit
 
 
-def test_deterministic_reaches_xla_is_recorded_and_kept_by_resume(tmp_path, monkeypatch):
-    """`--deterministic` adds XLA's flag once, config.json records it, and a resume of that run
-    (one host's folder or several hosts') asks for it again before JAX starts."""
+def test_deterministic_reaches_xla_is_recorded_and_kept_by_resume(full_run, tmp_path, monkeypatch):
+    """`--deterministic` adds XLA's flag once and config.json records it; a resume of such a run
+    (one host's folder or several hosts') asks `configure` for it before JAX starts, and a run
+    started without it is not resumed with it."""
     from envs_mjx import _jax_setup
     from experiments import cli as cli_module
     from experiments import train_run
 
-    def wants(*argv):
-        return cli_module._wants_determinism(cli_module.build_parser().parse_args(argv))
-
     flag = _jax_setup.DETERMINISTIC_FLAG
     monkeypatch.setenv("XLA_FLAGS", "--xla_force_host_platform_device_count=1")
-    assert wants("train", "--deterministic") and not wants("train")
     for _ in range(2):
         _jax_setup._add_xla_flag(flag)
     assert os.environ["XLA_FLAGS"].split() == ["--xla_force_host_platform_device_count=1", flag]
-    record = train_run.xla_record(
-        cli_module.build_parser().parse_args(["train", "--deterministic"])
-    )
+    record = _jax_setup.xla_record()
     assert record == {"deterministic": True, "xla_flags": os.environ["XLA_FLAGS"]}
-    one, several = tmp_path / "one", tmp_path / "several" / "host0"
+
+    asked = []
+    monkeypatch.setattr(
+        _jax_setup, "configure", lambda deterministic=False: asked.append(deterministic)
+    )
+    monkeypatch.setattr(train_run, "resume", lambda out, args=None: 0)
+    one, several = tmp_path / "one", tmp_path / "several[1]" / "host0"
     for d in (one, several):
         d.mkdir(parents=True)
         (d / "config.json").write_text(json.dumps(record))
-    assert wants("resume", "--run", str(one)) and wants("train", "--resume", str(one))
-    assert wants("resume", "--run", str(tmp_path / "several"))
-    (one / "config.json").write_text(json.dumps({"deterministic": False}))
-    assert not wants("resume", "--run", str(one))
-    assert not wants("resume", "--run", str(tmp_path / "none"))  # resume itself reports it
+    (tmp_path / "broken").mkdir()
+    (tmp_path / "broken" / "config.json").write_text("[")
+    for argv in (
+        ["resume", "--run", str(one)],
+        ["resume", "--run", str(tmp_path / "several[1]")],
+        ["resume", "--run", full_run[0]],  # a run without the flag
+        ["resume", "--run", str(tmp_path / "broken")],  # left for resume to report
+        ["tasks"],
+    ):
+        assert cli_module.main(argv) == 0
+    assert asked == [True, True, False, False, False]
+    assert cli_module._wants_determinism(
+        cli_module.build_parser().parse_args(["train", "--resume", str(one)])
+    )
+    monkeypatch.undo()  # the real resume: a run started without the flag is refused with it
+    from experiments.errors import UsageError
+
+    with pytest.raises(UsageError, match="different config: deterministic"):
+        train_run.resume(
+            full_run[0], cli_module.build_parser().parse_args(["train", "--deterministic"])
+        )
 
 
 def test_sigint_saves_and_exits_zero(tmp_path):

@@ -62,3 +62,29 @@ def test_compare_command_exits_like_diff(tmp_path, capsys):
     )
     assert main(["compare", a, str(tmp_path / "none")]) == 2
     assert "no metrics" in capsys.readouterr().err
+
+
+def test_a_metric_in_one_run_only_is_a_difference():
+    a, b = _rows(), _rows()
+    b[0]["low_q_mean"] = -1.0
+    c = compare_runs.compare(a, b)
+    assert c.first == ((100, "piper", 0), "low_q_mean", None, -1.0)
+    assert c.largest["low_q_mean"] == math.inf
+
+
+def test_rows_without_their_key_or_repeated_are_refused(tmp_path, capsys):
+    a = _write(tmp_path / "a", _rows())
+    keyless = _write(tmp_path / "keyless", [{"env_steps": 100, "success": 0.1}])
+    twice = _write(tmp_path / "twice", _rows() + _rows()[:1])
+    assert main(["compare", a, keyless]) == 2
+    assert "row 1 has no variant, seed" in capsys.readouterr().err
+    assert main(["compare", a, twice]) == 2
+    assert "two metrics rows for piper seed 0 at 100" in capsys.readouterr().err
+
+
+def test_a_shorter_run_agrees_where_it_has_rows_but_is_not_the_same(tmp_path, capsys):
+    full = _write(tmp_path / "full", _rows())
+    cut = _write(tmp_path / "cut", _rows(success=(0.1,)))
+    assert main(["compare", full, cut]) == 1
+    out = capsys.readouterr().out
+    assert "2 only in" in out and "hold different rows" in out and "identical" not in out

@@ -362,8 +362,9 @@ def _wants_determinism(args) -> bool:
     before JAX starts, as the flag must be)."""
     if getattr(args, "deterministic", False):
         return True
-    resumed = getattr(args, "resume", None) if args.command == "train" else None
-    resumed = resumed or (getattr(args, "run", None) if args.command == "resume" else None)
+    # `train --resume DIR` or `resume --run DIR`
+    resumed = {"train": getattr(args, "resume", None), "resume": getattr(args, "run", None)}
+    resumed = resumed.get(args.command)
     if not resumed:
         return False
     import glob

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from experiments import compare_runs
 from experiments.cli import main
 
 TOY = [
@@ -43,7 +44,7 @@ TOY = [
     "--num-envs",
     "2",
 ]
-VOLATILE = ("wall_time_s", "env_steps_per_s")
+VOLATILE = compare_runs.VOLATILE  # timings, which differ between any two runs
 
 
 def cli(*args, **kw):

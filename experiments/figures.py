@@ -190,6 +190,7 @@ def table_rows(entries: list[Entry]) -> list[dict]:
                 "seeds": found["seeds"],
                 "final_success_mean": found["final_success_mean"],
                 "final_success_std": found["final_success_std"],
+                "largest_fall_mean": found["largest_fall_mean"],
                 "env_steps": found["env_steps"],
                 "wall_time_s": found["wall_time_s"],
                 "date": entry.date,
@@ -203,10 +204,10 @@ def table_rows(entries: list[Entry]) -> list[dict]:
 def markdown(rows: list[dict], root: str) -> str:
     """The table as markdown, run folders relative to `root`."""
     lines = [
-        "| task | method | final success (mean +/- std) | seeds | env steps per seed "
-        "(budget) | targets (low / high) | mean pull | labelling | card | date | "
-        "training (s) | run |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| task | method | final success (mean +/- std) | largest fall | seeds | "
+        "env steps per seed (budget) | targets (low / high) | mean pull | labelling | card | "
+        "date | training (s) | run |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         run = os.path.relpath(r["run"], root)
@@ -215,12 +216,16 @@ def markdown(rows: list[dict], root: str) -> str:
             steps += f" (cut: {r['env_steps'] / r['budget']:.0%} of {r['budget']:,})"
         lines.append(
             f"| {r['task']} | {r['variant']} | "
-            f"{r['final_success_mean']:.2f} +/- {r['final_success_std']:.2f} | {r['seeds']} | "
+            f"{r['final_success_mean']:.2f} +/- {r['final_success_std']:.2f} | "
+            f"{r['largest_fall_mean']:.2f} | {r['seeds']} | "
             f"{steps} | {r['targets']} | {r['mean pull']} | {r['labelling']} | "
             f"{r['card']} | {r['date']} | {r['wall_time_s']:,.0f} | `{run}` |"
         )
     lines += [
         "",
+        "Largest fall: how far each seed's success ever fell below its best earlier "
+        "evaluation, averaged over seeds (0 for curves that never fall; it sees only the "
+        "evaluations, so a dip between two is missed). "
         "Training time is the run's own, after compilation, on a card it may have shared with "
         "other runs (RESULTS.md and BENCHMARKS.md say which); env steps are per seed, the budget "
         "the run asked for (a run stops at the first whole training chunk past it).",

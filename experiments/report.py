@@ -42,22 +42,37 @@ def read_record(run: str) -> dict:
         return json.load(f)
 
 
+def largest_fall(success: list[float]) -> float:
+    """How far one seed's success curve (in env-step order) ever fell below its best earlier
+    evaluation: 0 for a curve that never falls. A final value hides a run that learned, lost it
+    and half recovered: the training instability the paper says its target networks reduce
+    (its PIPER-No-Target ablation)."""
+    best, fall = float("-inf"), 0.0
+    for value in success:
+        best = max(best, value)
+        fall = max(fall, best - value)
+    return fall
+
+
 def summarise(runs: list[str]) -> list[dict]:
-    """One row per (task, variant): seeds, final success mean/std, env steps, wall time, card."""
-    groups: dict[tuple[str, str], list[tuple[dict, dict]]] = defaultdict(list)
+    """One row per (task, variant): seeds, final success mean/std, the mean over seeds of each
+    seed's largest fall (`largest_fall`), env steps, wall time, card."""
+    groups: dict[tuple[str, str], list[tuple[dict, dict, float]]] = defaultdict(list)
     for run in runs:
         record = read_record(run)
         task = record["config"]["task"]
-        last: dict[tuple[str, int], dict] = {}
+        # (variant, seed) -> env steps -> row; of two rows at one env step (a resumed run's
+        # repeat) the later in the file counts
+        curves: dict[tuple[str, int], dict[int, dict]] = defaultdict(dict)
         for row in plots.read_metrics(run):
-            key = (row["variant"], row["seed"])
-            if key not in last or row["env_steps"] >= last[key]["env_steps"]:
-                last[key] = row
-        for (variant, _), row in last.items():
-            groups[(task, variant)].append((row, record))
+            curves[(row["variant"], row["seed"])][row["env_steps"]] = row
+        for (variant, _), by_step in curves.items():
+            rows = [by_step[steps] for steps in sorted(by_step)]
+            fall = largest_fall([row["success"] for row in rows])
+            groups[(task, variant)].append((rows[-1], record, fall))
     table = []
     for (task, variant), items in sorted(groups.items()):
-        success = np.array([row["success"] for row, _ in items])
+        success = np.array([row["success"] for row, _, _ in items])
         table.append(
             {
                 "task": task,
@@ -65,9 +80,10 @@ def summarise(runs: list[str]) -> list[dict]:
                 "seeds": len(items),
                 "final_success_mean": float(success.mean()),
                 "final_success_std": float(success.std()),
-                "env_steps": min(row["env_steps"] for row, _ in items),
-                "wall_time_s": max(row["wall_time_s"] for row, _ in items),
-                "card": sorted({record.get("device", "?") for _, record in items}),
+                "largest_fall_mean": float(np.mean([fall for _, _, fall in items])),
+                "env_steps": min(row["env_steps"] for row, _, _ in items),
+                "wall_time_s": max(row["wall_time_s"] for row, _, _ in items),
+                "card": sorted({record.get("device", "?") for _, record, _ in items}),
             }
         )
     return table
@@ -75,14 +91,15 @@ def summarise(runs: list[str]) -> list[dict]:
 
 def markdown(table: list[dict]) -> str:
     lines = [
-        "| task | method | seeds | final success (mean +/- std) | env steps per seed | "
-        "wall time (s) | card |",
-        "|---|---|---|---|---|---|---|",
+        "| task | method | seeds | final success (mean +/- std) | largest fall (mean) | "
+        "env steps per seed | wall time (s) | card |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in table:
         lines.append(
             f"| {r['task']} | {r['variant']} | {r['seeds']} | "
             f"{r['final_success_mean']:.2f} +/- {r['final_success_std']:.2f} | "
+            f"{r['largest_fall_mean']:.2f} | "
             f"{r['env_steps']:,} | {r['wall_time_s']:.0f} | {', '.join(r['card'])} |"
         )
     return "\n".join(lines) + "\n"

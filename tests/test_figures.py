@@ -76,7 +76,8 @@ def test_figures_table_and_one_curve_per_method(two_runs):
     assert rows["flat"]["targets"] == "step" and rows["flat"]["mean pull"] == "none"
     assert rows["flat"]["labelling"] == "-" and rows["flat"]["run"] == "../b"
     text = (out / "methods.md").read_text()
-    assert "| push | piper | 0.75 +/- 0.25 | 2 | 2,000 | episode / step |" in text
+    # the fake curves only rise (0.0, then the final), so no seed ever fell
+    assert "| push | piper | 0.75 +/- 0.25 | 0.00 | 2 | 2,000 | episode / step |" in text
     assert (out / "push" / "methods.png").exists()  # matplotlib is in the test extra
     # the figure draws piper alone from folder a, which holds hier too
     a = str(two_runs / "a")

@@ -41,6 +41,37 @@ def test_report_tables_final_success_per_task_and_method(tmp_path):
     assert (out / "maze" / "success.png").exists()  # matplotlib is in the test extra
 
 
+def test_largest_fall_is_the_deepest_drop_below_an_earlier_best():
+    assert report.largest_fall([0.0, 0.5, 1.0]) == 0.0  # never falls
+    assert report.largest_fall([0.0, 0.8, 0.2, 0.9, 0.5]) == pytest.approx(0.6)
+    assert report.largest_fall([1.0, 0.0, 1.0]) == pytest.approx(1.0)  # a full recovery too
+    assert report.largest_fall([0.3]) == 0.0
+
+
+def test_summary_falls_read_each_seed_in_env_step_order(tmp_path):
+    """Rows out of order and a repeated row (a resume's) still give each seed's own curve: the
+    later of two rows at one env step counts."""
+    run = tmp_path / "maze" / "piper"
+    os.makedirs(run)
+    record = {"config": {"task": "maze"}, "members": [["piper", 0], ["piper", 1]]}
+    (run / "config.json").write_text(json.dumps(record))
+    rows = [  # (env steps, seed, success)
+        (3000, 0, 0.5),
+        (1000, 0, 0.2),
+        (2000, 0, 1.0),  # seed 0: 0.2, 1.0, 0.5 -> fell 0.5 (0.3 in the file's order)
+        (1000, 1, 0.4),
+        (2000, 1, 0.0),
+        (2000, 1, 0.6),  # the repeat counts: seed 1 0.4, 0.6 -> never fell
+    ]
+    with open(run / "metrics.jsonl", "w") as f:
+        for steps, seed, success in rows:
+            row = {"env_steps": steps, "seed": seed, "variant": "piper", "success": success}
+            f.write(json.dumps({**row, "wall_time_s": 1.0}) + "\n")
+    (found,) = report.summarise([str(run)])
+    assert found["largest_fall_mean"] == pytest.approx(0.25)
+    assert found["final_success_mean"] == pytest.approx(0.55)  # 0.5 and 0.6, the last rows
+
+
 def test_report_in_place_over_its_own_output(tmp_path):
     """A results folder laid out as report writes it can be reported again where it is."""
     out = tmp_path / "results"

@@ -165,6 +165,7 @@ def test_target_is_clipped_to_the_reward_range():
         spec, state.critic, state, batch, jnp.float32(0.05), jax.random.PRNGKey(0)
     )
     assert float(m["target_mean"]) == pytest.approx(-0.5)
+    assert float(m["reward_mean"]) == pytest.approx(-5.0)  # the batch's, before the clip
 
 
 def test_polyak_formula():

@@ -164,10 +164,14 @@ def critic_loss(
     target = jax.lax.stop_gradient(jnp.clip(target, spec.q_min, spec.q_max))
     q = spec.critic_net.apply(critic_params, x, batch.action)
     loss = jnp.mean(jnp.sum((q - target[:, None]) ** 2, axis=-1))
-    # reward_mean: what the batch was rewarded with (sparse, HER-relabelled, or the learned
-    # reward model's), the part of target_mean that is not bootstrapped
-    metrics = {"q_mean": q.mean(), "target_mean": target.mean(), "reward_mean": batch.reward.mean()}
-    return loss, {"critic_loss": loss, **metrics}
+    return loss, {
+        "critic_loss": loss,
+        "q_mean": q.mean(),
+        "target_mean": target.mean(),
+        # what the batch was rewarded with (sparse, HER-relabelled or the learned reward
+        # model's): the part of target_mean that is not bootstrapped
+        "reward_mean": batch.reward.mean(),
+    }
 
 
 def policy_sample(

@@ -6,9 +6,10 @@ for each method and the date it ran: RESULTS.md has many runs of one method (set
 cards, paces), and the figures draw one of each. Every other entry of the table is read from
 the runs' metrics and configs; the settings columns say where a run's differ from another's
 (target pace, mean pull, labelling, a budget cut short), so a method that has not run with
-today's defaults shows it. Each method keeps its colour in every task's figure. The table ends
-with what the protocol (every task and method, 5 seeds, the paper's budget, today's defaults)
-still lacks per task.
+today's defaults shows it. An entry's optional `until` (env steps) reads a run that went past
+the budget as it was there: its table row and curve stop at that step. Each method keeps its
+colour in every task's figure. The table ends with what the protocol (every task and method, 5
+seeds, the paper's budget, today's defaults) still lacks per task.
 
     piper-jax figures                     # experiments/results/figures.json, written beside it
     piper-jax figures --manifest M.json --out DIR
@@ -38,11 +39,26 @@ class Entry:
     variant: str
     run: str  # the run folder, resolved against the manifest's folder
     date: str
+    until: int | None = None  # read the run to this many env steps only (None: to its end)
+
+
+def _until(item: dict, run: str, where: str) -> int | None:
+    """An entry's `until`, checked: a positive whole number of env steps at or after the run's
+    first evaluation."""
+    until = item.get("until")
+    if until is None:
+        return None
+    if isinstance(until, bool) or not isinstance(until, int) or until <= 0:
+        raise UsageError(f"{where}: until {until!r} is not a positive whole number of env steps")
+    if min(row["env_steps"] for row in plots.read_metrics(run)) > until:
+        raise UsageError(f"{where} has no evaluation at or before {until:,} env steps (until)")
+    return until
 
 
 def load_manifest(path: str) -> list[Entry]:
-    """The manifest's entries in its order; a missing run, a variant the run does not hold or a
-    method named twice for one task is a UsageError."""
+    """The manifest's entries in its order; a missing run, a variant the run does not hold, a
+    method named twice for one task, a bad `until` or one folder read to two different steps is
+    a UsageError."""
     if not os.path.isfile(path):
         raise UsageError(f"{path!r}: no such manifest")
     with open(path) as f:
@@ -53,7 +69,7 @@ def load_manifest(path: str) -> list[Entry]:
     if not isinstance(tasks, dict) or not isinstance(tasks.get("tasks"), dict):
         raise UsageError(f'{path!r}: no "tasks" object (task -> list of entries)')
     root = os.path.dirname(os.path.abspath(path))
-    entries = []
+    entries, read_to = [], {}
     for task, items in tasks["tasks"].items():
         seen = set()
         for item in items if isinstance(items, list) else [items]:
@@ -73,7 +89,11 @@ def load_manifest(path: str) -> list[Entry]:
                 raise UsageError(f"{where} is a run of {ran!r}, not {task!r}")
             if variant not in plots.drawn_variants(run):
                 raise UsageError(f"{where} holds no {variant!r} rows")
-            entries.append(Entry(task, variant, run, item["date"]))
+            until = _until(item, run, where)
+            # a figure draws a folder's kept variants to one step
+            if read_to.setdefault(run, until) != until:
+                raise UsageError(f"{where} is read to two different steps (until)")
+            entries.append(Entry(task, variant, run, item["date"], until))
     return entries
 
 
@@ -178,11 +198,15 @@ def protocol_gaps(rows: list[dict]) -> dict[str, dict]:
 
 def table_rows(entries: list[Entry]) -> list[dict]:
     """One row per entry: its final success over seeds (each seed's last evaluation, as
-    `piper-jax report` computes it), env steps, training time and settings."""
+    `piper-jax report` computes it, at or before the entry's `until`), env steps (and the
+    run's last, `run_env_steps`), training time and settings."""
     rows = []
     for entry in entries:
-        summary = [r for r in report.summarise([entry.run]) if r["variant"] == entry.variant]
-        (found,) = summary  # one task per run folder
+        mine = [
+            r for r in report.summarise([entry.run], entry.until) if r["variant"] == entry.variant
+        ]
+        (found,) = mine  # one task per run folder
+        (whole,) = [r for r in report.summarise([entry.run]) if r["variant"] == entry.variant]
         rows.append(
             {
                 "task": entry.task,
@@ -192,6 +216,7 @@ def table_rows(entries: list[Entry]) -> list[dict]:
                 "final_success_std": found["final_success_std"],
                 "largest_fall_mean": found["largest_fall_mean"],
                 "env_steps": found["env_steps"],
+                "run_env_steps": whole["env_steps"],
                 "wall_time_s": found["wall_time_s"],
                 "date": entry.date,
                 "run": entry.run,
@@ -212,7 +237,9 @@ def markdown(rows: list[dict], root: str) -> str:
     for r in rows:
         run = os.path.relpath(r["run"], root)
         steps = f"{r['env_steps']:,}"
-        if r["budget"] and r["env_steps"] < r["budget"]:  # a run its call's time cut short
+        if r["env_steps"] < r["run_env_steps"]:  # a longer run read at the entry's `until`
+            steps += f" (read there; the run went to {r['run_env_steps']:,})"
+        elif r["budget"] and r["env_steps"] < r["budget"]:  # a run its call's time cut short
             steps += f" (cut: {r['env_steps'] / r['budget']:.0%} of {r['budget']:,})"
         lines.append(
             f"| {r['task']} | {r['variant']} | "
@@ -313,10 +340,14 @@ def write_figures(entries: list[Entry], out: str) -> list[str]:
         only: dict[str, set[str]] = {}
         for e in mine:  # a folder of several vmapped variants may stand for some of them only
             only.setdefault(e.run, set()).add(e.variant)
+        until = {e.run: e.until for e in mine if e.until is not None}
         path = os.path.join(out, task, "methods.png")
         os.makedirs(os.path.dirname(path), exist_ok=True)
         title = f"{task}: one run per method (methods.md)"
-        if plots.success_plot(list(only), path, title=title, only=only, colours=palette):
+        drawn = plots.success_plot(
+            list(only), path, title=title, only=only, colours=palette, until=until
+        )
+        if drawn:
             written.append(path)
     return written
 

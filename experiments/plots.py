@@ -166,14 +166,17 @@ def plotted_rows(
     run_dirs: list[str],
     labels: dict[str, str] | None = None,
     only: dict[str, set[str]] | None = None,
+    until: dict[str, int] | None = None,
 ) -> list[dict]:
-    """The metrics rows a plot draws, each with its curve's name as its "variant"."""
+    """The metrics rows a plot draws, each with its curve's name as its "variant": of the
+    folders `until` names, those at or before its env steps only."""
     names = legend_names(run_dirs, labels, only)
+    until = until or {}
     return [
         {**r, "variant": names[d, r["variant"]]}
         for d in run_dirs
         for r in read_metrics(d)
-        if (d, r["variant"]) in names
+        if (d, r["variant"]) in names and r["env_steps"] <= until.get(d, r["env_steps"])
     ]
 
 
@@ -184,11 +187,13 @@ def success_plot(
     labels: dict[str, str] | None = None,
     only: dict[str, set[str]] | None = None,
     colours: dict[str, str] | None = None,
+    until: dict[str, int] | None = None,
 ) -> bool:
     """Writes the success plot of one or more runs, one curve per variant, or per label for
     the folders `labels` names (so runs of one variant with different settings can be drawn
-    apart), of the variants `only` keeps where it names a folder, in the colours `colours`
-    gives a curve (else matplotlib's cycle); False if matplotlib is missing."""
+    apart), of the variants `only` keeps where it names a folder, to the env steps `until`
+    gives a folder, in the colours `colours` gives a curve (else matplotlib's cycle); False if
+    matplotlib is missing."""
     try:
         import matplotlib
 
@@ -203,7 +208,7 @@ def success_plot(
             f"piper-jax: warning: {line}; plot them apart or label them (LABEL=DIR) to compare",
             file=sys.stderr,
         )
-    drawn = sorted(curves(plotted_rows(run_dirs, labels, only)).items())
+    drawn = sorted(curves(plotted_rows(run_dirs, labels, only, until)).items())
     many = len(drawn) > 5  # a legend that would cover the curves goes beside them
     fig, ax = plt.subplots(figsize=(7.5 if many else 5.5, 3.5))
     cycle = len(plt.rcParams["axes.prop_cycle"])

@@ -54,9 +54,10 @@ def largest_fall(success: list[float]) -> float:
     return fall
 
 
-def summarise(runs: list[str]) -> list[dict]:
+def summarise(runs: list[str], until: int | None = None) -> list[dict]:
     """One row per (task, variant): seeds, final success mean/std, the mean over seeds of each
-    seed's largest fall (`largest_fall`), env steps, wall time, card."""
+    seed's largest fall (`largest_fall`), env steps, wall time, card; with `until`, of the
+    evaluations at or before that many env steps only (a run past the budget read at it)."""
     groups: dict[tuple[str, str], list[tuple[dict, dict, float]]] = defaultdict(list)
     for run in runs:
         record = read_record(run)
@@ -65,7 +66,8 @@ def summarise(runs: list[str]) -> list[dict]:
         # repeat) the later in the file counts
         curves: dict[tuple[str, int], dict[int, dict]] = defaultdict(dict)
         for row in plots.read_metrics(run):
-            curves[(row["variant"], row["seed"])][row["env_steps"]] = row
+            if until is None or row["env_steps"] <= until:
+                curves[(row["variant"], row["seed"])][row["env_steps"]] = row
         for (variant, _), by_step in curves.items():
             rows = [by_step[steps] for steps in sorted(by_step)]
             fall = largest_fall([row["success"] for row in rows])

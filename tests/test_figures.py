@@ -206,3 +206,45 @@ def test_protocol_gaps_name_what_is_missing_and_what_differs(two_runs):
     assert '"piper_no_v,piper_no_hr,piper_no_target hier rflat sac_dense' in missing_push
     assert commands[-1] == 'bash experiments/gpu_bench.sh reproduce push "piper flat"'
     assert f"- `{commands[-1]}`" in text
+
+
+def test_a_run_past_the_budget_stands_at_the_step_its_entry_names(tmp_path):
+    """`until` reads a longer run as it was at that many env steps: the table's final success,
+    env steps and curve stop there, and the row says how far the run went."""
+    _fake_run(str(tmp_path / "a"), "push", {"piper": [1.0, 0.5]})
+    entry = {"variant": "piper", "run": "a", "date": "d", "until": 1000}
+    path = _manifest(tmp_path, {"push": [entry]})
+    (row,) = figures.table_rows(figures.load_manifest(path))
+    assert (row["final_success_mean"], row["env_steps"], row["run_env_steps"]) == (0.0, 1000, 2000)
+    text = figures.markdown([row], str(tmp_path))
+    assert "| 1,000 (read there; the run went to 2,000) |" in text and "(cut:" not in text
+    a = str(tmp_path / "a")
+    assert {r["env_steps"] for r in plots.plotted_rows([a], until={a: 1000})} == {1000}
+    figures.write_figures(figures.load_manifest(path), str(tmp_path / "out"))
+    assert (tmp_path / "out" / "push" / "methods.png").exists()
+
+
+@pytest.mark.parametrize(
+    "until, match",
+    [
+        (0, "is not a positive whole number"),
+        ("1e3", "is not a positive whole number"),
+        (500, "has no evaluation at or before 500"),
+    ],
+)
+def test_figures_refuses_a_bad_until(tmp_path, until, match):
+    _fake_run(str(tmp_path / "a"), "push", {"piper": [1.0]})
+    entry = {"variant": "piper", "run": "a", "date": "d", "until": until}
+    with pytest.raises(UsageError, match=match):
+        figures.load_manifest(_manifest(tmp_path, {"push": [entry]}))
+
+
+def test_figures_refuses_one_folder_read_at_two_steps(tmp_path):
+    """A figure draws a folder's kept variants to one step, so its entries must agree."""
+    _fake_run(str(tmp_path / "a"), "push", {"piper": [1.0], "hier": [0.0]})
+    entries = [
+        {"variant": "piper", "run": "a", "date": "d", "until": 1000},
+        {"variant": "hier", "run": "a", "date": "d"},
+    ]
+    with pytest.raises(UsageError, match="read to two different steps"):
+        figures.load_manifest(_manifest(tmp_path, {"push": entries}))

@@ -244,7 +244,8 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
         "--deterministic",
         action="store_true",
         help="deterministic GPU ops (XLA's --xla_gpu_deterministic_ops): one key, one curve, "
-        "at some speed cost; the CPU is deterministic without it (a resume keeps it)",
+        "at a speed cost (1.7-1.8x the training time on an H200, BENCHMARKS.md); the CPU is "
+        "deterministic without it (a resume keeps it)",
     )
     p.add_argument(
         "--tensorboard",

@@ -56,6 +56,16 @@ def sample_episode_indices(state: BufferState, key: jax.Array, n: int) -> jax.Ar
     return jax.random.randint(key, (n,), 0, jnp.maximum(state.size, 1))
 
 
+def sample_recent_indices(state: BufferState, key: jax.Array, n: int, recent: int) -> jax.Array:
+    """`n` episode slots drawn uniformly from the `recent` latest written (from every filled one
+    when `recent` is 0, as `sample_episode_indices` draws them, or more than the ring holds)."""
+    if recent == 0:
+        return sample_episode_indices(state, key, n)
+    window = jnp.minimum(recent, jnp.maximum(state.size, 1))
+    back = jax.random.randint(key, (n,), 0, window)  # 0 = the latest episode
+    return (state.insert_pos - 1 - back) % state.capacity
+
+
 def gather(state: BufferState, episode_idx: jax.Array) -> Any:
     """The episodes at `episode_idx` (`[n]` -> leading axis n)."""
     return jax.tree.map(lambda d: d[episode_idx], state.data)

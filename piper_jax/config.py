@@ -149,6 +149,7 @@ class TrainConfig:
     pebble_candidates: int = 10  # candidate pairs drawn per label (disagreement selection)
     pebble_feedback: int = 1000  # total label budget
     pebble_query_every: int = 1  # training steps between feedback sessions
+    pebble_recent: int = 0  # query from the latest episodes only (PEBBLE's own: 100); 0 = all
     pebble_unsup_steps: int = 0  # training steps of unsupervised (state-entropy) pre-training
     # numerics: the networks' compute type and XLA's matmul precision for float32 products
     compute_dtype: str = "float32"  # or "bfloat16" (parameters and optimiser stay float32)
@@ -233,7 +234,13 @@ class TrainConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value <= 0:
                 raise ValueError(f"{name}: expected a positive integer, got {value!r}")
-        for name in ("warmup_episodes", "buffer_episodes", "demo_batch_size", "pebble_unsup_steps"):
+        for name in (
+            "warmup_episodes",
+            "buffer_episodes",
+            "demo_batch_size",
+            "pebble_unsup_steps",
+            "pebble_recent",
+        ):
             value = getattr(self, name)
             if not isinstance(value, int) or value < 0:
                 raise ValueError(f"{name}: expected a non-negative integer, got {value!r}")

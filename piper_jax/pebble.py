@@ -10,6 +10,8 @@ Pieces, each a pure function:
   Bradley-Terry cross-entropy on its own uniformly drawn batch of labelled pairs.
 - **Query selection by disagreement**: draw `candidates x queries` random pairs, score each by
   the standard deviation over members of P[first preferred], label the `queries` most disputed.
+  The pairs come from the `recent` latest episodes (PEBBLE keeps its 100 latest for queries,
+  so its labels follow what the policy does now), or from every buffered episode (0).
 - **Feedback budget**: at most `budget` labels over the run, `queries` per session; a session
   every `query_every` training steps while budget remains.
 - **Relabelling**: the SAC batch's rewards are the ensemble mean at sampling time, which is what
@@ -78,6 +80,7 @@ class PebbleSpec:
     queries: int = 20
     candidates: int = 10  # candidate pairs per query, for disagreement selection
     budget: int = 1000
+    recent: int = 0  # query from the latest episodes only (PEBBLE's own: 100); 0 = all
     dtype: str = "float32"
 
     @property
@@ -97,13 +100,23 @@ def init(spec: PebbleSpec, key: jax.Array, example: LabelledPair) -> PebbleState
     )
 
 
-def sample_segments(key: jax.Array, buf: BufferState, count: int, length: int) -> Segments:
-    """`count` segments of `length` steps from uniformly drawn episodes of the low buffer."""
+def sample_segments(
+    key: jax.Array, buf: BufferState, count: int, length: int, recent: int = 0
+) -> Segments:
+    """`count` segments of `length` steps from episodes of the low buffer drawn uniformly from
+    its `recent` latest (every held one: 0)."""
     k_ep, k_start = jax.random.split(key)
+    episodes = buffers.sample_recent_indices(buf, k_ep, count, recent)
+    return segments_of(k_start, buf, episodes, length)
+
+
+def segments_of(key: jax.Array, buf: BufferState, episodes: jax.Array, length: int) -> Segments:
+    """One segment of `length` steps from each of the low buffer's `episodes` (`[B]` slot
+    indices), each starting at a uniformly drawn step."""
     d = buf.data
     horizon = d.action.shape[1]
-    ep = buffers.sample_episode_indices(buf, k_ep, count)[:, None]
-    start = jax.random.randint(k_start, (count,), 0, horizon - length + 1)
+    ep = episodes[:, None]
+    start = jax.random.randint(key, episodes.shape, 0, horizon - length + 1)
     steps = start[:, None] + jnp.arange(length)[None, :]
     return Segments(
         obs=d.obs[ep, steps],
@@ -142,8 +155,8 @@ def query(
     """One feedback session: candidates, disagreement selection, teacher labels, insertion."""
     k1, k2 = jax.random.split(key)
     n = spec.queries * spec.candidates
-    first = sample_segments(k1, buf, n, spec.segment)
-    second = sample_segments(k2, buf, n, spec.segment)
+    first = sample_segments(k1, buf, n, spec.segment, spec.recent)
+    second = sample_segments(k2, buf, n, spec.segment, spec.recent)
     scores = disagreement(spec, state.params, inputs_fn, first, second)
     chosen = select_queries(scores, spec.queries)
     pick = lambda seg: jax.tree.map(lambda x: x[chosen], seg)

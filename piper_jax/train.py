@@ -58,8 +58,9 @@ class TrainerParts:
     host-loop and stage benchmarks): insert episodes, one reward-model step and its target
     update (PIPER variants and RFLAT; DAC's discriminator and PEBBLE's sessions are not exposed),
     one gradient step of both levels, their target update; how many steps of each; and the
-    levels' network specs (to act with a trained state outside the trainer). The steps never
-    update targets themselves: a driver calls the polyak functions when `polyak_every` says."""
+    levels' network specs and PEBBLE's (to act with, or read the learned reward of, a trained
+    state outside the trainer). The steps never update targets themselves: a driver calls the
+    polyak functions when `polyak_every` says."""
 
     insert: Callable[[TrainState, hierarchy.Episode], TrainState]
     reward_step: Callable[[TrainState, jax.Array], tuple[TrainState, dict]] | None
@@ -70,6 +71,7 @@ class TrainerParts:
     reward_steps: int
     low_spec: sac.SACSpec
     high_spec: sac.SACSpec | None
+    pebble_spec: pebble_lib.PebbleSpec | None = None  # PEBBLE-Dense's ensemble; else None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -190,6 +192,7 @@ def make_train(config: TrainConfig) -> Trainer:
         queries=config.pebble_queries,
         candidates=config.pebble_candidates,
         budget=config.pebble_feedback,
+        recent=config.pebble_recent,
         dtype=config.compute_dtype,
     )
 
@@ -657,6 +660,7 @@ def make_train(config: TrainConfig) -> Trainer:
             reward_steps=reward_steps,
             low_spec=low_spec,
             high_spec=high_spec,
+            pebble_spec=pebble_spec if config.pebble else None,
         ),
         num_chunks=num_chunks,
         env_steps_per_chunk=config.steps_per_chunk * steps_per_train_step,

@@ -42,6 +42,24 @@ def test_segments_sum_the_stored_dense_reward():
     assert set(np.round(starts, 4)) <= {-3.0, -5.0, -7.0} and len(set(starts)) > 1
 
 
+def test_queries_from_the_recent_episodes_only():
+    """With `recent`, segments come from the latest episodes, as PEBBLE queries its 100 latest;
+    each toy episode's reward is its write order, so a segment's return says which it is."""
+    record = lambda i: pj.hierarchy.LowEpisode(
+        obs=jnp.zeros((3, 5, 2)),
+        ag=jnp.zeros((3, 5, 1)),
+        goal=jnp.zeros((3, 4, 1)),
+        action=jnp.zeros((3, 4, 1)),
+        reward=jnp.broadcast_to(jnp.arange(i, i + 3, dtype=jnp.float32)[:, None], (3, 4)),
+    )
+    buf = buffers.init(jax.tree.map(lambda x: x[0], record(0)), 4)
+    buf = buffers.add(buffers.add(buf, record(0)), record(3))  # episodes 0-5 in a ring of 4
+    key = jax.random.PRNGKey(0)
+    seg = lambda recent: pebble.sample_segments(key, buf, 256, 2, recent)
+    assert set(np.asarray(seg(2).dense_return).tolist()) == {8.0, 10.0}  # episodes 4 and 5
+    assert set(np.asarray(seg(0).dense_return).tolist()) == {4.0, 6.0, 8.0, 10.0}  # all held
+
+
 def test_disagreement_selection_takes_the_most_disputed_pairs():
     scores = jnp.array([0.1, 0.5, 0.05, 0.4, 0.2])
     assert set(np.asarray(pebble.select_queries(scores, 2))) == {1, 3}
@@ -128,7 +146,9 @@ def test_pebble_dense_end_to_end_spends_its_budget():
     assert np.isfinite(np.asarray(metrics["low/critic_loss"])).all()
 
 
-@pytest.mark.parametrize("bad", [{"pebble_queries": 0}, {"pebble_members": 0}])
+@pytest.mark.parametrize(
+    "bad", [{"pebble_queries": 0}, {"pebble_members": 0}, {"pebble_recent": -1}]
+)
 def test_pebble_config_is_validated(bad):
     with pytest.raises(ValueError, match=next(iter(bad))):
         pj.make_train(tiny("maze", "pebble_dense", **bad))

@@ -222,6 +222,15 @@ def test_buffer_wraps_around_and_samples_filled_part():
     np.testing.assert_array_equal(buf.data["t"], [5, 6, 7, 8, 4])
     with pytest.raises(ValueError):
         buffers.add(buf, {"x": jnp.zeros((6, 3)), "t": jnp.zeros((6,), jnp.int32)})
+    # the latest two written are slots 3 and 2 (t 8 and 7), across the wrap; 0 means all
+    key = jax.random.PRNGKey(1)
+    recent = buffers.sample_recent_indices(buf, key, 1000, 2)
+    assert set(np.asarray(buf.data["t"])[np.asarray(recent)].tolist()) == {7, 8}
+    wide = buffers.sample_recent_indices(buf, key, 1000, 99)  # more than the ring holds: all
+    assert set(np.asarray(wide).tolist()) == {0, 1, 2, 3, 4}
+    np.testing.assert_array_equal(
+        buffers.sample_recent_indices(buf, key, 8, 0), buffers.sample_episode_indices(buf, key, 8)
+    )
 
 
 def test_her_low_rewards_and_goals():

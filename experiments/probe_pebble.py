@@ -1,0 +1,134 @@
+"""PEBBLE reward probe: does the learned reward rank what the policy now does as the teacher would?
+
+Training logs the ensemble's agreement with the scripted teacher on its own labelled pairs,
+the pairs it was fitted to. For each member of a run directory's last checkpoint this probe
+measures it three more ways, on `--episodes` of the low buffer's episodes: the latest (what the
+policy does now; the ensemble stops learning once its label budget is spent), or those from the
+`--first-episode`-th oldest on (0: the run's first, when its labels were drawn):
+
+- `training_pairs_agreement`: on the labelled pairs, as training logs it (ensemble mean);
+- `fresh_pairs_agreement`: on `--pairs` fresh segment pairs drawn from the recent episodes and
+  labelled by the teacher (larger dense return wins; ties left out);
+- `step_reward_corr` and `within_episode_corr`: the Pearson correlation of the ensemble's
+  per-step reward with the env's dense reward over every step of the recent episodes, pooled,
+  and within each episode (the mean over episodes), which is what a policy learns from: which
+  of this episode's actions bring the goal closer.
+
+    python -m experiments.probe_pebble --run runs/maze/pebble_dense --out probe.json
+    python -m experiments.probe_pebble --run runs/maze/pebble_dense --first-episode 0 --episodes 100
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import piper_jax as pj
+from experiments.errors import UsageError
+from experiments.evaluate_run import load_latest, probe_parser, write_rows
+from piper_jax import pebble, sac
+from piper_jax.preferences import accuracy
+
+
+def _pearson(x: np.ndarray, y: np.ndarray) -> float:
+    """Pearson's r of two flat arrays; nan where either is constant."""
+    x, y = x - x.mean(), y - y.mean()
+    scale = np.sqrt((x * x).sum() * (y * y).sum())
+    return float((x * y).sum() / scale) if scale > 0 else float("nan")
+
+
+def episode_slots(buf, count: int, first: int | None = None) -> jax.Array:
+    """The ring's slot indices of `count` of its episodes in the order they were written: from
+    the `first`-th oldest it holds, or the latest `count` (None); -1 past the newest."""
+    oldest = (buf.insert_pos - buf.size) % buf.capacity
+    start = jnp.maximum(buf.size - count, 0) if first is None else first
+    order = start + jnp.arange(min(count, buf.capacity))
+    return jnp.where(order < buf.size, (oldest + order) % buf.capacity, -1)
+
+
+def probe(
+    out: str, pairs: int, episodes: int, first: int | None = None, seed: int = 11
+) -> list[dict]:
+    """Per member: the ensemble's agreement with the teacher and its reward's correlation with
+    the dense reward, on `episodes` episodes from the `first`-th oldest (None: the latest)."""
+    trainer, state, record, chunk = load_latest(out)
+    spec, low_spec = trainer.parts.pebble_spec, trainer.parts.low_spec
+    if spec is None:
+        raise UsageError(f"{out!r} is not a PEBBLE run (--variant pebble_dense)")
+
+    @jax.jit
+    def member(one: pj.TrainState, key: jax.Array) -> dict:
+        inputs = lambda o, g, a: sac.preprocess_with_action(low_spec, one.low.normalizer, o, g, a)
+        ens = lambda o, g, a: pebble.reward(spec, one.pebble.params, inputs(o, g, a))
+        # the labelled pairs, as `pebble.update` scores them
+        lab = one.pebble.labels
+        r1 = ens(lab.data.obs1, lab.data.goal1, lab.data.action1).sum(-1)
+        r2 = ens(lab.data.obs2, lab.data.goal2, lab.data.action2).sum(-1)
+        filled = jnp.arange(lab.capacity) < lab.size
+        label = jnp.where(filled, lab.data.label, 0.5)  # empty slots count as ties: left out
+        trained = accuracy(r1, r2, label)
+        # fresh pairs from the chosen episodes, labelled by the teacher
+        slots = episode_slots(one.low_buffer, episodes, first)
+        n = jnp.sum(slots >= 0)  # the held ones come first
+        k1, k2, k3, k4 = jax.random.split(key, 4)
+        pick = lambda k: slots[jax.random.randint(k, (pairs,), 0, n)]
+        seg1 = pebble.segments_of(k1, one.low_buffer, pick(k2), spec.segment)
+        seg2 = pebble.segments_of(k3, one.low_buffer, pick(k4), spec.segment)
+        f1 = ens(seg1.obs, seg1.goal, seg1.action).sum(-1)
+        f2 = ens(seg2.obs, seg2.goal, seg2.action).sum(-1)
+        fresh = accuracy(f1, f2, pebble.teacher_label(seg1, seg2))
+        # every step of the chosen episodes: the learned reward and the dense one the teacher
+        # reads (the env runs with reward_type="dense" for PEBBLE)
+        d = jax.tree.map(lambda x: x[jnp.maximum(slots, 0)], one.low_buffer.data)
+        learned = ens(d.obs[:, :-1], d.goal, d.action)
+        return {"trained": trained, "fresh": fresh, "learned": learned, "dense": d.reward, "n": n}
+
+    keys = jax.random.split(jax.random.PRNGKey(seed), len(record["members"]))
+    rows = []
+    for j, (variant, member_seed) in enumerate(record["members"]):
+        got = jax.device_get(member(jax.tree.map(lambda x, j=j: x[j], state), keys[j]))
+        n = int(got["n"])
+        learned, dense = np.asarray(got["learned"])[:n], np.asarray(got["dense"])[:n]
+        within = [_pearson(a, b) for a, b in zip(learned, dense, strict=True)]
+        rows.append(
+            {
+                "variant": variant,
+                "seed": member_seed,
+                "env_steps": chunk * trainer.env_steps_per_chunk,
+                "first_episode": first,
+                "episodes": n,
+                "labels": int(state.pebble.labels.size[j]),
+                "training_pairs_agreement": float(got["trained"]),
+                "fresh_pairs_agreement": float(got["fresh"]),
+                "step_reward_corr": _pearson(learned.ravel(), dense.ravel()),
+                "within_episode_corr": float(np.nanmean(within)),
+                "learned_reward_mean": float(learned.mean()),
+                "learned_reward_std": float(learned.std()),
+            }
+        )
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = probe_parser("probe_pebble", __doc__)
+    parser.add_argument("--pairs", type=int, default=2000, help="fresh segment pairs")
+    parser.add_argument("--episodes", type=int, default=200, help="episodes to read")
+    parser.add_argument(
+        "--first-episode",
+        type=int,
+        default=None,
+        help="read from the first-episode-th oldest held episode on (default: the latest)",
+    )
+    args = parser.parse_args(argv)
+    if args.episodes < 1 or (args.first_episode is not None and args.first_episode < 0):
+        parser.error("--episodes must be positive and --first-episode not negative")
+    write_rows(probe(args.run, args.pairs, args.episodes, args.first_episode), args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    from envs_mjx import _jax_setup
+
+    _jax_setup.configure()
+    raise SystemExit(main())

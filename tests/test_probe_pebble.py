@@ -1,0 +1,65 @@
+"""The PEBBLE reward probe: its pieces with known answers, and a toy PEBBLE-Dense run end to end."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from experiments import probe_pebble
+from experiments.cli import main
+from piper_jax import buffers
+
+
+def _ring(capacity: int, insert_pos: int, size: int) -> buffers.BufferState:
+    return buffers.BufferState(
+        data=jnp.zeros((capacity, 1)), insert_pos=jnp.int32(insert_pos), size=jnp.int32(size)
+    )
+
+
+def test_episode_slots_follow_the_write_order_across_the_wrap():
+    full = _ring(5, 2, 5)  # a full ring whose next write goes to slot 2: slot 2 is the oldest
+    np.testing.assert_array_equal(probe_pebble.episode_slots(full, 3), [4, 0, 1])  # the latest
+    np.testing.assert_array_equal(probe_pebble.episode_slots(full, 2, first=0), [2, 3])
+    np.testing.assert_array_equal(probe_pebble.episode_slots(full, 3, first=3), [0, 1, -1])
+    # a ring holding two episodes: the rest are marked -1, and the count is capped at capacity
+    two = _ring(5, 2, 2)
+    np.testing.assert_array_equal(probe_pebble.episode_slots(two, 9), [0, 1, -1, -1, -1])
+
+
+def test_pearson_known_answers():
+    x = np.arange(5.0)
+    assert probe_pebble._pearson(x, 2 * x + 1) == pytest.approx(1.0)
+    assert probe_pebble._pearson(x, -x) == pytest.approx(-1.0)
+    assert np.isnan(probe_pebble._pearson(x, np.ones(5)))
+
+
+@pytest.mark.slow  # a diagnostic probe of #8, not the product's path: a training compile
+def test_probe_reads_a_toy_pebble_run(tmp_path):
+    out = str(tmp_path / "run")
+    steps = 2 * 2 * 60  # two chunks of one training step of 2 envs x 60 steps
+    toy = [
+        "train", "--task", "maze", "--variant", "pebble_dense", "--seeds", "0", "1",
+        "--total-steps", str(steps), "--eval-every", str(steps), "--checkpoint-every", str(steps),
+        "--eval-episodes", "1", "--num-envs", "2", "--set", "hidden=[16]",
+        "--set", "reward_hidden=[16]", "--set", "low_batch_size=16",
+        "--set", "updates_per_episode=1", "--set", "steps_per_chunk=1",
+        "--set", "pebble_queries=4", "--set", "pebble_feedback=8", "--set", "pebble_segment=10",
+        "--set", "env_overrides=[['layout','open'],['goal_radius_cells',3],['horizon',60]]",
+        "--out", out,
+    ]  # fmt: skip
+    assert main(toy) == 0
+    rows = probe_pebble.probe(out, pairs=32, episodes=3)
+    assert [(r["variant"], r["seed"]) for r in rows] == [("pebble_dense", 0), ("pebble_dense", 1)]
+    for r in rows:
+        assert r["episodes"] == 3 and r["labels"] == 8  # 4 envs' episodes held; budget spent
+        for name in ("training_pairs_agreement", "fresh_pairs_agreement"):
+            assert 0.0 <= r[name] <= 1.0
+        for name in ("step_reward_corr", "within_episode_corr"):
+            assert -1.0 <= r[name] <= 1.0
+        assert -1.0 < r["learned_reward_mean"] < 1.0  # the tanh head's range
+
+
+def test_probe_refuses_a_missing_run_in_one_error(tmp_path):
+    from experiments.errors import UsageError
+
+    with pytest.raises(UsageError):
+        probe_pebble.probe(str(tmp_path / "none"), pairs=4, episodes=2)

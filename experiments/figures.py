@@ -43,14 +43,15 @@ class Entry:
 
 
 def _until(item: dict, run: str, where: str) -> int | None:
-    """An entry's `until`, checked: a positive whole number of env steps at or after the run's
-    first evaluation."""
+    """An entry's `until`, checked: a positive whole number of env steps at or after its
+    variant's first evaluation in the run."""
     until = item.get("until")
     if until is None:
         return None
     if isinstance(until, bool) or not isinstance(until, int) or until <= 0:
         raise UsageError(f"{where}: until {until!r} is not a positive whole number of env steps")
-    if min(row["env_steps"] for row in plots.read_metrics(run)) > until:
+    variant = item["variant"]
+    if min(r["env_steps"] for r in plots.read_metrics(run) if r["variant"] == variant) > until:
         raise UsageError(f"{where} has no evaluation at or before {until:,} env steps (until)")
     return until
 
@@ -196,17 +197,19 @@ def protocol_gaps(rows: list[dict]) -> dict[str, dict]:
     return gaps
 
 
+def _summary(entry: Entry, until: int | None) -> list[dict]:
+    """`report.summarise`'s rows of the entry's variant in its run, to `until` env steps."""
+    return [r for r in report.summarise([entry.run], until) if r["variant"] == entry.variant]
+
+
 def table_rows(entries: list[Entry]) -> list[dict]:
     """One row per entry: its final success over seeds (each seed's last evaluation, as
     `piper-jax report` computes it, at or before the entry's `until`), env steps (and the
     run's last, `run_env_steps`), training time and settings."""
     rows = []
     for entry in entries:
-        mine = [
-            r for r in report.summarise([entry.run], entry.until) if r["variant"] == entry.variant
-        ]
-        (found,) = mine  # one task per run folder
-        (whole,) = [r for r in report.summarise([entry.run]) if r["variant"] == entry.variant]
+        (found,) = _summary(entry, entry.until)  # one task per run folder
+        (whole,) = _summary(entry, None) if entry.until is not None else (found,)
         rows.append(
             {
                 "task": entry.task,

@@ -1,21 +1,28 @@
 """PEBBLE reward probe: does the learned reward rank what the policy now does as the teacher would?
 
 Training logs the ensemble's agreement with the scripted teacher on its own labelled pairs,
-the pairs it was fitted to. For each member of a run directory's last checkpoint this probe
-measures it three more ways, on `--episodes` of the low buffer's episodes: the latest (what the
-policy does now; the ensemble stops learning once its label budget is spent), or those from the
-`--first-episode`-th oldest on (0: the run's first, when its labels were drawn):
+the pairs it was fitted to (chosen by the members' disagreement). For each seed of a run
+directory's last checkpoint this probe scores the ensemble's mean reward on `--episodes` of the
+low buffer's episodes: the latest (what the policy does now; the ensemble stops learning once
+its label budget is spent), or those from the `--first-episode`-th oldest the ring holds on (0:
+the run's first, if the ring never wrapped):
 
-- `training_pairs_agreement`: on the labelled pairs, as training logs it (ensemble mean);
-- `fresh_pairs_agreement`: on `--pairs` fresh segment pairs drawn from the recent episodes and
-  labelled by the teacher (larger dense return wins; ties left out);
+- `training_pairs_agreement`: on every labelled pair (training logs each member's accuracy on
+  its own batch of them, averaged over members);
+- `fresh_pairs_agreement`: on `--pairs` segment pairs drawn at random from the chosen episodes
+  and labelled by the teacher (larger dense return wins; ties left out);
 - `step_reward_corr` and `within_episode_corr`: the Pearson correlation of the ensemble's
-  per-step reward with the env's dense reward over every step of the recent episodes, pooled,
+  per-step reward with the env's dense reward over every step of the chosen episodes, pooled,
   and within each episode (the mean over episodes), which is what a policy learns from: which
   of this episode's actions bring the goal closer.
 
+The ensemble reads its inputs through the low level's running normaliser, which moves on after
+the ensemble stops learning; `--normalizer-run DIR` scores it through another run's normaliser
+instead (the same command stopped when its labels were spent, say), to tell that drift apart.
+
     python -m experiments.probe_pebble --run runs/maze/pebble_dense --out probe.json
     python -m experiments.probe_pebble --run runs/maze/pebble_dense --first-episode 0 --episodes 100
+    python -m experiments.probe_pebble --run runs/maze/pebble_dense --normalizer-run runs/early
 """
 
 from __future__ import annotations
@@ -28,6 +35,7 @@ import piper_jax as pj
 from experiments.errors import UsageError
 from experiments.evaluate_run import load_latest, probe_parser, write_rows
 from piper_jax import pebble, sac
+from piper_jax.buffers import BufferState
 from piper_jax.preferences import accuracy
 
 
@@ -38,7 +46,7 @@ def _pearson(x: np.ndarray, y: np.ndarray) -> float:
     return float((x * y).sum() / scale) if scale > 0 else float("nan")
 
 
-def episode_slots(buf, count: int, first: int | None = None) -> jax.Array:
+def episode_slots(buf: BufferState, count: int, first: int | None = None) -> jax.Array:
     """The ring's slot indices of `count` of its episodes in the order they were written: from
     the `first`-th oldest it holds, or the latest `count` (None); -1 past the newest."""
     oldest = (buf.insert_pos - buf.size) % buf.capacity
@@ -48,18 +56,33 @@ def episode_slots(buf, count: int, first: int | None = None) -> jax.Array:
 
 
 def probe(
-    out: str, pairs: int, episodes: int, first: int | None = None, seed: int = 11
+    out: str,
+    pairs: int,
+    episodes: int,
+    first: int | None = None,
+    normalizer_run: str | None = None,
+    seed: int = 11,
 ) -> list[dict]:
-    """Per member: the ensemble's agreement with the teacher and its reward's correlation with
-    the dense reward, on `episodes` episodes from the `first`-th oldest (None: the latest)."""
+    """Per seed: the ensemble's agreement with the teacher and its reward's correlation with
+    the dense reward, on `episodes` episodes from the `first`-th oldest (None: the latest),
+    through the normaliser of `normalizer_run`'s last checkpoint if given (else its own)."""
     trainer, state, record, chunk = load_latest(out)
     spec, low_spec = trainer.parts.pebble_spec, trainer.parts.low_spec
     if spec is None:
         raise UsageError(f"{out!r} is not a PEBBLE run (--variant pebble_dense)")
+    held = int(np.min(np.asarray(state.low_buffer.size)))
+    if first is not None and first >= held:
+        raise UsageError(f"--first-episode {first}: the ring holds {held} episodes")
+    normalizer = state.low.normalizer
+    if normalizer_run is not None:
+        _, other, other_record, _ = load_latest(normalizer_run)
+        if other_record["members"] != record["members"]:
+            raise UsageError(f"{normalizer_run!r} has other seeds than {out!r}")
+        normalizer = other.low.normalizer
 
     @jax.jit
-    def member(one: pj.TrainState, key: jax.Array) -> dict:
-        inputs = lambda o, g, a: sac.preprocess_with_action(low_spec, one.low.normalizer, o, g, a)
+    def member(one: pj.TrainState, norm, key: jax.Array) -> dict:
+        inputs = lambda o, g, a: sac.preprocess_with_action(low_spec, norm, o, g, a)
         ens = lambda o, g, a: pebble.reward(spec, one.pebble.params, inputs(o, g, a))
         # the labelled pairs, as `pebble.update` scores them
         lab = one.pebble.labels
@@ -87,7 +110,8 @@ def probe(
     keys = jax.random.split(jax.random.PRNGKey(seed), len(record["members"]))
     rows = []
     for j, (variant, member_seed) in enumerate(record["members"]):
-        got = jax.device_get(member(jax.tree.map(lambda x, j=j: x[j], state), keys[j]))
+        mine = lambda tree, j=j: jax.tree.map(lambda x: x[j], tree)
+        got = jax.device_get(member(mine(state), mine(normalizer), keys[j]))
         n = int(got["n"])
         learned, dense = np.asarray(got["learned"])[:n], np.asarray(got["dense"])[:n]
         within = [_pearson(a, b) for a, b in zip(learned, dense, strict=True)]
@@ -97,6 +121,7 @@ def probe(
                 "seed": member_seed,
                 "env_steps": chunk * trainer.env_steps_per_chunk,
                 "first_episode": first,
+                "normalizer_run": normalizer_run,
                 "episodes": n,
                 "labels": int(state.pebble.labels.size[j]),
                 "training_pairs_agreement": float(got["trained"]),
@@ -120,10 +145,16 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="read from the first-episode-th oldest held episode on (default: the latest)",
     )
+    parser.add_argument(
+        "--normalizer-run",
+        default=None,
+        help="score through this run's last normaliser (same seeds), e.g. the run stopped early",
+    )
     args = parser.parse_args(argv)
     if args.episodes < 1 or (args.first_episode is not None and args.first_episode < 0):
         parser.error("--episodes must be positive and --first-episode not negative")
-    write_rows(probe(args.run, args.pairs, args.episodes, args.first_episode), args.out)
+    rows = probe(args.run, args.pairs, args.episodes, args.first_episode, args.normalizer_run)
+    write_rows(rows, args.out)
     return 0
 
 

@@ -57,8 +57,9 @@ def sample_episode_indices(state: BufferState, key: jax.Array, n: int) -> jax.Ar
 
 
 def sample_recent_indices(state: BufferState, key: jax.Array, n: int, recent: int) -> jax.Array:
-    """`n` episode slots drawn uniformly from the `recent` latest written (from every filled one
-    when `recent` is 0, as `sample_episode_indices` draws them, or more than the ring holds)."""
+    """`n` episode slots drawn uniformly from the `recent` latest written: with `recent` 0 the
+    very draws of `sample_episode_indices`; past what the ring holds, every filled slot (in
+    other draws)."""
     if recent == 0:
         return sample_episode_indices(state, key, n)
     window = jnp.minimum(recent, jnp.maximum(state.size, 1))

@@ -6,6 +6,7 @@ import pytest
 
 from experiments import probe_pebble
 from experiments.cli import main
+from experiments.errors import UsageError
 from piper_jax import buffers
 
 
@@ -56,10 +57,13 @@ def test_probe_reads_a_toy_pebble_run(tmp_path):
         for name in ("step_reward_corr", "within_episode_corr"):
             assert -1.0 <= r[name] <= 1.0
         assert -1.0 < r["learned_reward_mean"] < 1.0  # the tanh head's range
+    # the run's own normaliser, named as another run's, gives the very same numbers
+    again = probe_pebble.probe(out, pairs=32, episodes=3, normalizer_run=out)
+    assert [r["fresh_pairs_agreement"] for r in again] == [r["fresh_pairs_agreement"] for r in rows]
+    with pytest.raises(UsageError, match="the ring holds 4 episodes"):
+        probe_pebble.probe(out, pairs=32, episodes=3, first=4)
 
 
 def test_probe_refuses_a_missing_run_in_one_error(tmp_path):
-    from experiments.errors import UsageError
-
     with pytest.raises(UsageError):
         probe_pebble.probe(str(tmp_path / "none"), pairs=4, episodes=2)

@@ -11,6 +11,10 @@ the run's first, if the ring never wrapped):
   its own batch of them, averaged over members);
 - `fresh_pairs_agreement`: on `--pairs` segment pairs drawn at random from the chosen episodes
   and labelled by the teacher (larger dense return wins; ties left out);
+- `labels_by_start`: the share of those pairs whose teacher label names the segment whose first
+  step is nearer its goal (the larger dense reward there), and `start_variance_share`: how much
+  of the variance of the pairs' return differences that first step explains (segment length x
+  its reward's difference): how much of a label is where the segments start, not what they do;
 - `step_reward_corr` and `within_episode_corr`: the Pearson correlation of the ensemble's
   per-step reward with the env's dense reward over every step of the chosen episodes, pooled,
   and within each episode (the mean over episodes), which is what a policy learns from: which
@@ -100,12 +104,27 @@ def probe(
         seg2 = pebble.segments_of(k3, one.low_buffer, pick(k4), spec.segment)
         f1 = ens(seg1.obs, seg1.goal, seg1.action).sum(-1)
         f2 = ens(seg2.obs, seg2.goal, seg2.action).sum(-1)
-        fresh = accuracy(f1, f2, pebble.teacher_label(seg1, seg2))
+        label = pebble.teacher_label(seg1, seg2)
+        fresh = accuracy(f1, f2, label)
+        # the return difference's part that is the first step's reward held for the segment
+        start = spec.segment * (seg1.reward[:, 0] - seg2.reward[:, 0])
+        by_start = accuracy(seg1.reward[:, 0], seg2.reward[:, 0], label)
+        start_share = start.var() / jnp.maximum(
+            (seg1.dense_return - seg2.dense_return).var(), 1e-12
+        )
         # every step of the chosen episodes: the learned reward and the dense one the teacher
         # reads (the env runs with reward_type="dense" for PEBBLE)
         d = jax.tree.map(lambda x: x[jnp.maximum(slots, 0)], one.low_buffer.data)
         learned = ens(d.obs[:, :-1], d.goal, d.action)
-        return {"trained": trained, "fresh": fresh, "learned": learned, "dense": d.reward, "n": n}
+        return {
+            "trained": trained,
+            "fresh": fresh,
+            "by_start": by_start,
+            "start_share": start_share,
+            "learned": learned,
+            "dense": d.reward,
+            "n": n,
+        }
 
     keys = jax.random.split(jax.random.PRNGKey(seed), len(record["members"]))
     rows = []
@@ -126,6 +145,8 @@ def probe(
                 "labels": int(state.pebble.labels.size[j]),
                 "training_pairs_agreement": float(got["trained"]),
                 "fresh_pairs_agreement": float(got["fresh"]),
+                "labels_by_start": float(got["by_start"]),
+                "start_variance_share": float(got["start_share"]),
                 "step_reward_corr": _pearson(learned.ravel(), dense.ravel()),
                 "within_episode_corr": float(np.nanmean(within)),
                 "learned_reward_mean": float(learned.mean()),

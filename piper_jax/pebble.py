@@ -37,12 +37,17 @@ from piper_jax.preferences import accuracy, bradley_terry_loss, pil_label
 
 @struct.dataclass
 class Segments:
-    """A batch of low-level segments: `[B, L, ...]`, plus their dense returns `[B]`."""
+    """A batch of low-level segments: `[B, L, ...]`, with the env's dense reward per step."""
 
     obs: jax.Array
     goal: jax.Array
     action: jax.Array
-    dense_return: jax.Array
+    reward: jax.Array  # [B, L], what only the teacher reads
+
+    @property
+    def dense_return(self) -> jax.Array:
+        """Each segment's dense return, `[B]`."""
+        return self.reward.sum(-1)
 
 
 @struct.dataclass
@@ -122,7 +127,7 @@ def segments_of(key: jax.Array, buf: BufferState, episodes: jax.Array, length: i
         obs=d.obs[ep, steps],
         goal=d.goal[ep, steps],
         action=d.action[ep, steps],
-        dense_return=d.reward[ep, steps].sum(-1),
+        reward=d.reward[ep, steps],
     )
 
 

@@ -19,7 +19,7 @@ def _segments(returns) -> pebble.Segments:
         obs=jnp.zeros((n, 2, 3)),
         goal=jnp.zeros((n, 2, 1)),
         action=jnp.zeros((n, 2, 1)),
-        dense_return=jnp.asarray(returns, jnp.float32),
+        reward=jnp.repeat(jnp.asarray(returns, jnp.float32)[:, None] / 2, 2, axis=1),
     )
 
 

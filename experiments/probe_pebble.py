@@ -50,6 +50,19 @@ def _pearson(x: np.ndarray, y: np.ndarray) -> float:
     return float((x * y).sum() / scale) if scale > 0 else float("nan")
 
 
+def start_terms(
+    first: pebble.Segments, second: pebble.Segments, label: jax.Array
+) -> tuple[jax.Array, jax.Array]:
+    """How much of the teacher's `label`s is where the segments start: the share of decided
+    pairs whose preferred segment has the larger first-step reward, and the share of the
+    return differences' variance that the first step's reward, held for the whole segment,
+    explains."""
+    r1, r2 = first.reward[:, 0], second.reward[:, 0]
+    held = first.reward.shape[1] * (r1 - r2)
+    total = first.dense_return - second.dense_return
+    return accuracy(r1, r2, label), held.var() / jnp.maximum(total.var(), 1e-12)
+
+
 def episode_slots(buf: BufferState, count: int, first: int | None = None) -> jax.Array:
     """The ring's slot indices of `count` of its episodes in the order they were written: from
     the `first`-th oldest it holds, or the latest `count` (None); -1 past the newest."""
@@ -106,12 +119,7 @@ def probe(
         f2 = ens(seg2.obs, seg2.goal, seg2.action).sum(-1)
         label = pebble.teacher_label(seg1, seg2)
         fresh = accuracy(f1, f2, label)
-        # the return difference's part that is the first step's reward held for the segment
-        start = spec.segment * (seg1.reward[:, 0] - seg2.reward[:, 0])
-        by_start = accuracy(seg1.reward[:, 0], seg2.reward[:, 0], label)
-        start_share = start.var() / jnp.maximum(
-            (seg1.dense_return - seg2.dense_return).var(), 1e-12
-        )
+        by_start, start_share = start_terms(seg1, seg2, label)
         # every step of the chosen episodes: the learned reward and the dense one the teacher
         # reads (the env runs with reward_type="dense" for PEBBLE)
         d = jax.tree.map(lambda x: x[jnp.maximum(slots, 0)], one.low_buffer.data)

@@ -7,7 +7,7 @@ import pytest
 from experiments import probe_pebble
 from experiments.cli import main
 from experiments.errors import UsageError
-from piper_jax import buffers
+from piper_jax import buffers, pebble
 
 
 def _ring(capacity: int, insert_pos: int, size: int) -> buffers.BufferState:
@@ -24,6 +24,24 @@ def test_episode_slots_follow_the_write_order_across_the_wrap():
     # a ring holding two episodes: the rest are marked -1, and the count is capped at capacity
     two = _ring(5, 2, 2)
     np.testing.assert_array_equal(probe_pebble.episode_slots(two, 9), [0, 1, -1, -1, -1])
+
+
+def test_start_terms_known_answers():
+    """Segments that only hold their first reward are all start; a label the progress decides
+    against the start counts as not by the start."""
+    seg = lambda rows: pebble.Segments(
+        obs=jnp.zeros((len(rows), 2, 1)),
+        goal=jnp.zeros((len(rows), 2, 1)),
+        action=jnp.zeros((len(rows), 2, 1)),
+        reward=jnp.asarray(rows, jnp.float32),
+    )
+    first, second = seg([[-1, -1], [-3, -3]]), seg([[-2, -2], [-1, -1]])
+    by_start, share = probe_pebble.start_terms(first, second, pebble.teacher_label(first, second))
+    assert float(by_start) == 1.0 and float(share) == pytest.approx(1.0)
+    # the first pair starts nearer (-1 against -2) but moves away: the teacher prefers the second
+    first, second = seg([[-1, -9], [-3, -3]]), seg([[-2, -2], [-1, -1]])
+    by_start, _ = probe_pebble.start_terms(first, second, pebble.teacher_label(first, second))
+    assert float(by_start) == 0.5
 
 
 def test_pearson_known_answers():
@@ -57,6 +75,7 @@ def test_probe_reads_a_toy_pebble_run(tmp_path):
         for name in ("step_reward_corr", "within_episode_corr"):
             assert -1.0 <= r[name] <= 1.0
         assert -1.0 < r["learned_reward_mean"] < 1.0  # the tanh head's range
+        assert 0.0 <= r["labels_by_start"] <= 1.0 and r["start_variance_share"] >= 0.0
     # the run's own normaliser, named as another run's, gives the very same numbers
     again = probe_pebble.probe(out, pairs=32, episodes=3, normalizer_run=out)
     assert [r["fresh_pairs_agreement"] for r in again] == [r["fresh_pairs_agreement"] for r in rows]

@@ -13,6 +13,8 @@
 #   precision -> PIPER on the easy maze at the paper's sizes in TF32, float32 and bfloat16
 #   replay [TASK [VARIANT]] -> one short run four times, twice with --deterministic: does one
 #               key give one curve on the card, and at what cost (piper-jax compare)
+#   pebble_probe [TASK] -> PEBBLE-Dense to the budget with and without PEBBLE's recent queries,
+#               then experiments/probe_pebble on each (does its reward rank fresh pairs?)
 #   evidence -> reproduce maze "piper hier" with an evaluation every 36k env steps
 #               (EVIDENCE_VARIANTS="piper" runs only those, each group its own process)
 #   detach MODE ... / await SECONDS -> run a measurement longer than one call, then follow it
@@ -194,6 +196,38 @@ case "$what" in
         | grep -v warp | tee -a "$out/replay_compare.txt"
     done
     small_files /tmp/replay | tar czf "$out/replay.tgz" --null -T - ;;
+  pebble_probe)
+    # `pebble_probe [TASK]`: why PEBBLE-Dense fails at the paper's size (RESULTS.md, "Why
+    # PEBBLE-Dense fails on the maze", found on the CPU's middle size): the paper's preset, seeds
+    # 0-4, 32 envs per seed, two processes side by side, with a session's candidates from every
+    # buffered episode (the default) and from the 100 latest (PEBBLE's own, pebble_recent=100);
+    # then experiments/probe_pebble on each run's last checkpoint, on the latest 200 episodes
+    # and on the first PROBE_FIRST (default 1600: at 32 envs the default's 50 sessions fall in
+    # the first 50 training steps, 1,600 episodes). PROBE_TIMEOUT (default 540 s) stops a run
+    # with SIGINT, so a cut run still saves its checkpoint. Brings back the probes' JSON, the
+    # runs' logs and their report (OUT/results_pebble_probe).
+    task=${1:-maze}; [[ $# -gt 0 ]] && shift
+    for recent in 0 100; do
+      run=pebble_probe_${task}_recent$recent
+      rm -rf "/tmp/$run"  # a warm machine's earlier run would be resumed, not trained
+      XLA_PYTHON_CLIENT_MEM_FRACTION=0.4 timeout -s INT -k 60 "${PROBE_TIMEOUT:-540}" \
+        python3 -m experiments sweep --seeds 0 1 2 3 4 --preset paper --eval-episodes 50 \
+        --checkpoint-every 1000000000 --out "/tmp/$run" --tasks "$task" \
+        --variants pebble_dense --num-envs 32 --set pebble_recent=$recent "$@" \
+        >"$out/$run.log" 2>&1 &
+    done
+    wait
+    for recent in 0 100; do
+      dir=/tmp/pebble_probe_${task}_recent$recent/$task/pebble_dense
+      name=probe_pebble_${task}_recent$recent
+      python3 -m experiments.probe_pebble --run "$dir" --out "$out/${name}_latest200.json" \
+        2>&1 | grep -v warp | tee "$out/$name.log"
+      python3 -m experiments.probe_pebble --run "$dir" --first-episode 0 \
+        --episodes "${PROBE_FIRST:-1600}" --out "$out/${name}_first.json" 2>&1 | grep -v warp \
+        | tee -a "$out/$name.log"
+    done
+    python3 -m experiments report /tmp/pebble_probe_"$task"_* --out "$out/results_pebble_probe"
+    ;;
   series)
     # `series 'STEP' ...`: each STEP a shell command line, run in turn (eval'd, so a step may
     # set variables and run modes side by side: 'A=1 $GPU_BENCH precision & $GPU_BENCH

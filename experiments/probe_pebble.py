@@ -88,6 +88,8 @@ def probe(
     if spec is None:
         raise UsageError(f"{out!r} is not a PEBBLE run (--variant pebble_dense)")
     held = int(np.min(np.asarray(state.low_buffer.size)))
+    if held == 0:
+        raise UsageError(f"{out!r}: its last checkpoint holds no episodes yet")
     if first is not None and first >= held:
         raise UsageError(f"--first-episode {first}: the ring holds {held} episodes")
     normalizer = state.low.normalizer

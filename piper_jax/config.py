@@ -150,6 +150,8 @@ class TrainConfig:
     pebble_feedback: int = 1000  # total label budget
     pebble_query_every: int = 1  # training steps between feedback sessions
     pebble_recent: int = 0  # query from the latest episodes only (PEBBLE's own: 100); 0 = all
+    # a probe, not PEBBLE: both segments of a query from one episode (one goal, one maze)
+    pebble_same_episode: bool = False
     pebble_unsup_steps: int = 0  # training steps of unsupervised (state-entropy) pre-training
     # numerics: the networks' compute type and XLA's matmul precision for float32 products
     compute_dtype: str = "float32"  # or "bfloat16" (parameters and optimiser stay float32)

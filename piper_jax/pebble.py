@@ -86,6 +86,7 @@ class PebbleSpec:
     candidates: int = 10  # candidate pairs per query, for disagreement selection
     budget: int = 1000
     recent: int = 0  # query from the latest episodes only (PEBBLE's own: 100); 0 = all
+    same_episode: bool = False  # a probe, not PEBBLE: both segments of a pair from one episode
     dtype: str = "float32"
 
     @property
@@ -159,9 +160,15 @@ def query(
 ) -> tuple[PebbleState, dict]:
     """One feedback session: candidates, disagreement selection, teacher labels, insertion."""
     k1, k2 = jax.random.split(key)
+    (k1_ep, k1_start), (k2_ep, k2_start) = jax.random.split(k1), jax.random.split(k2)
     n = spec.queries * spec.candidates
-    first = sample_segments(k1, buf, n, spec.segment, spec.recent)
-    second = sample_segments(k2, buf, n, spec.segment, spec.recent)
+    # as `sample_segments` draws each side; with `same_episode` the second side's episodes are
+    # the first's (same goal and maze), so a label can only say which part of it came nearer
+    episodes = buffers.sample_recent_indices(buf, k1_ep, n, spec.recent)
+    first = segments_of(k1_start, buf, episodes, spec.segment)
+    if not spec.same_episode:
+        episodes = buffers.sample_recent_indices(buf, k2_ep, n, spec.recent)
+    second = segments_of(k2_start, buf, episodes, spec.segment)
     scores = disagreement(spec, state.params, inputs_fn, first, second)
     chosen = select_queries(scores, spec.queries)
     pick = lambda seg: jax.tree.map(lambda x: x[chosen], seg)

@@ -193,6 +193,7 @@ def make_train(config: TrainConfig) -> Trainer:
         candidates=config.pebble_candidates,
         budget=config.pebble_feedback,
         recent=config.pebble_recent,
+        same_episode=config.pebble_same_episode,
         dtype=config.compute_dtype,
     )
 

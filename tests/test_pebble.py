@@ -60,6 +60,33 @@ def test_queries_from_the_recent_episodes_only():
     assert set(np.asarray(seg(0).dense_return).tolist()) == {4.0, 6.0, 8.0, 10.0}  # all held
 
 
+@pytest.mark.parametrize("same", [False, True])
+def test_same_episode_queries_pair_segments_of_one_episode(same):
+    """The probe option: both segments of each labelled pair from one episode (told apart here
+    by its observations, which hold the episode's index); by default pairs mix episodes."""
+    n_ep, horizon = 6, 8
+    idx = jnp.arange(n_ep, dtype=jnp.float32)
+    record = pj.hierarchy.LowEpisode(
+        obs=jnp.broadcast_to(idx[:, None, None], (n_ep, horizon + 1, 2)),
+        ag=jnp.zeros((n_ep, horizon + 1, 1)),
+        goal=jnp.zeros((n_ep, horizon, 1)),
+        action=jnp.zeros((n_ep, horizon, 1)),
+        reward=-jnp.broadcast_to(jnp.arange(horizon, dtype=jnp.float32), (n_ep, horizon)),
+    )
+    buf = buffers.add(buffers.init(jax.tree.map(lambda x: x[0], record), n_ep), record)
+    spec = pebble.PebbleSpec(
+        hidden=(8,), activation="relu", in_size=4, segment=3, queries=4, candidates=2, budget=8,
+        same_episode=same,
+    )  # fmt: skip
+    inputs = lambda o, g, a: jnp.concatenate([o, g, a], -1)
+    example = pebble.LabelledPair(*(jnp.zeros((3, d)) for d in (2, 1, 1, 2, 1, 1)), jnp.float32(0))
+    state = pebble.init(spec, jax.random.PRNGKey(0), example)
+    state, _ = pebble.query(spec, state, jax.random.PRNGKey(1), buf, inputs)
+    pairs = state.labels.data
+    one = np.asarray(pairs.obs1[:4, 0, 0] == pairs.obs2[:4, 0, 0])
+    assert one.all() if same else not one.all()
+
+
 def test_disagreement_selection_takes_the_most_disputed_pairs():
     scores = jnp.array([0.1, 0.5, 0.05, 0.4, 0.2])
     assert set(np.asarray(pebble.select_queries(scores, 2))) == {1, 3}

@@ -31,6 +31,8 @@ instead (the same command stopped when its labels were spent, say), to tell that
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -101,12 +103,15 @@ def probe(
 
     @jax.jit
     def member(one: pj.TrainState, norm, key: jax.Array) -> dict:
-        inputs = lambda o, g, a: sac.preprocess_with_action(low_spec, norm, o, g, a)
+        inputs = functools.partial(sac.preprocess_with_action, low_spec, norm)  # as training's
         ens = lambda o, g, a: pebble.reward(spec, one.pebble.params, inputs(o, g, a))
-        # the labelled pairs, as `pebble.update` scores them
+        # the ensemble-mean return of a segment batch
+        ret = lambda o, g, a: pebble.member_returns(spec, one.pebble.params, inputs, o, g, a).mean(
+            0
+        )
         lab = one.pebble.labels
-        r1 = ens(lab.data.obs1, lab.data.goal1, lab.data.action1).sum(-1)
-        r2 = ens(lab.data.obs2, lab.data.goal2, lab.data.action2).sum(-1)
+        r1 = ret(lab.data.obs1, lab.data.goal1, lab.data.action1)
+        r2 = ret(lab.data.obs2, lab.data.goal2, lab.data.action2)
         filled = jnp.arange(lab.capacity) < lab.size
         label = jnp.where(filled, lab.data.label, 0.5)  # empty slots count as ties: left out
         trained = accuracy(r1, r2, label)
@@ -117,8 +122,7 @@ def probe(
         pick = lambda k: slots[jax.random.randint(k, (pairs,), 0, n)]
         seg1 = pebble.segments_of(k1, one.low_buffer, pick(k2), spec.segment)
         seg2 = pebble.segments_of(k3, one.low_buffer, pick(k4), spec.segment)
-        f1 = ens(seg1.obs, seg1.goal, seg1.action).sum(-1)
-        f2 = ens(seg2.obs, seg2.goal, seg2.action).sum(-1)
+        f1, f2 = ret(seg1.obs, seg1.goal, seg1.action), ret(seg2.obs, seg2.goal, seg2.action)
         label = pebble.teacher_label(seg1, seg2)
         fresh = accuracy(f1, f2, label)
         by_start, start_share = start_terms(seg1, seg2, label)

@@ -37,12 +37,14 @@ from piper_jax.preferences import accuracy, bradley_terry_loss, pil_label
 
 @struct.dataclass
 class Segments:
-    """A batch of low-level segments: `[B, L, ...]`, with the env's dense reward per step."""
+    """A batch of low-level segments: `[B, L, ...]`, with the env's dense reward per step and
+    the buffer slot each came from."""
 
     obs: jax.Array
     goal: jax.Array
     action: jax.Array
     reward: jax.Array  # [B, L], what only the teacher reads
+    episode: jax.Array  # [B] int32, the low buffer's slot of each segment's episode
 
     @property
     def dense_return(self) -> jax.Array:
@@ -129,6 +131,7 @@ def segments_of(key: jax.Array, buf: BufferState, episodes: jax.Array, length: i
         goal=d.goal[ep, steps],
         action=d.action[ep, steps],
         reward=d.reward[ep, steps],
+        episode=episodes,
     )
 
 
@@ -160,15 +163,13 @@ def query(
 ) -> tuple[PebbleState, dict]:
     """One feedback session: candidates, disagreement selection, teacher labels, insertion."""
     k1, k2 = jax.random.split(key)
-    (k1_ep, k1_start), (k2_ep, k2_start) = jax.random.split(k1), jax.random.split(k2)
     n = spec.queries * spec.candidates
-    # as `sample_segments` draws each side; with `same_episode` the second side's episodes are
-    # the first's (same goal and maze), so a label can only say which part of it came nearer
-    episodes = buffers.sample_recent_indices(buf, k1_ep, n, spec.recent)
-    first = segments_of(k1_start, buf, episodes, spec.segment)
-    if not spec.same_episode:
-        episodes = buffers.sample_recent_indices(buf, k2_ep, n, spec.recent)
-    second = segments_of(k2_start, buf, episodes, spec.segment)
+    first = sample_segments(k1, buf, n, spec.segment, spec.recent)
+    if spec.same_episode:  # the first's episodes (same goal and maze), other windows of them
+        # the starts from sample_segments' own start key, as the probe runs of 2026-12-24 drew
+        second = segments_of(jax.random.split(k2)[1], buf, first.episode, spec.segment)
+    else:
+        second = sample_segments(k2, buf, n, spec.segment, spec.recent)
     scores = disagreement(spec, state.params, inputs_fn, first, second)
     chosen = select_queries(scores, spec.queries)
     pick = lambda seg: jax.tree.map(lambda x: x[chosen], seg)

@@ -20,6 +20,7 @@ def _segments(returns) -> pebble.Segments:
         goal=jnp.zeros((n, 2, 1)),
         action=jnp.zeros((n, 2, 1)),
         reward=jnp.repeat(jnp.asarray(returns, jnp.float32)[:, None] / 2, 2, axis=1),
+        episode=jnp.zeros((n,), jnp.int32),
     )
 
 

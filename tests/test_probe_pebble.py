@@ -34,6 +34,7 @@ def test_start_terms_known_answers():
         goal=jnp.zeros((len(rows), 2, 1)),
         action=jnp.zeros((len(rows), 2, 1)),
         reward=jnp.asarray(rows, jnp.float32),
+        episode=jnp.zeros((len(rows),), jnp.int32),
     )
     first, second = seg([[-1, -1], [-3, -3]]), seg([[-2, -2], [-1, -1]])
     by_start, share = probe_pebble.start_terms(first, second, pebble.teacher_label(first, second))

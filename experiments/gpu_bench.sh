@@ -180,6 +180,14 @@ case "$what" in
     if [[ $# -gt 0 && $1 != -* ]]; then task=$1; shift; fi
     if [[ $# -gt 0 && $1 != -* ]]; then variant=$1; shift; fi
     rm -rf /tmp/replay  # a warm machine's earlier replay must not be compared or packed
+    # Each comparison runs, and the runs so far are packed, as soon as its second run ends: a
+    # call cut by its limit still brings back what finished (session 52's pick and place was
+    # cut during the third run, and the first pair's metrics were lost with the end-only pack).
+    replay_compare() {
+      echo "== $1 vs $2" | tee -a "$out/replay_compare.txt"
+      python3 -m experiments compare "/tmp/replay/$1" "/tmp/replay/$2" 2>&1 \
+        | grep -v warp | tee -a "$out/replay_compare.txt"
+    }
     for run in plain plain_again deterministic deterministic_again; do
       flag=; [[ $run == deterministic* ]] && flag=--deterministic
       python3 -m experiments train --task "$task" --variant "$variant" --preset paper \
@@ -188,14 +196,13 @@ case "$what" in
         --checkpoint-every 1000000000 --out "/tmp/replay/$run" $flag "$@" \
         >"$out/replay_$run.log" 2>&1
       echo "$run: exit $?" | tee -a "$out/replay_compare.txt"
-    done
-    for pair in "plain plain_again" "deterministic deterministic_again" "plain deterministic"; do
-      read -r a b <<<"$pair"
-      echo "== $a vs $b" | tee -a "$out/replay_compare.txt"
-      python3 -m experiments compare "/tmp/replay/$a" "/tmp/replay/$b" 2>&1 \
-        | grep -v warp | tee -a "$out/replay_compare.txt"
-    done
-    small_files /tmp/replay | tar czf "$out/replay.tgz" --null -T - ;;
+      case $run in
+        plain_again) replay_compare plain plain_again ;;
+        deterministic) replay_compare plain deterministic ;;
+        deterministic_again) replay_compare deterministic deterministic_again ;;
+      esac
+      small_files /tmp/replay | tar czf "$out/replay.tgz" --null -T -
+    done ;;
   pebble_probe)
     # `pebble_probe [TASK]`: why PEBBLE-Dense fails at the paper's size (RESULTS.md, "Why
     # PEBBLE-Dense fails on the maze", found on the CPU's middle size): the paper's preset, seeds

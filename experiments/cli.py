@@ -131,7 +131,7 @@ def _cmd_sweep(args) -> int:
 def _cmd_eval(args) -> int:
     from experiments import evaluate_run
 
-    return evaluate_run.run(args.run, args.episodes)
+    return evaluate_run.run(args.run, args.episodes, stochastic=args.stochastic)
 
 
 def _labelled_run(arg: str) -> tuple[str | None, str]:
@@ -283,6 +283,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("eval", help="evaluate the last checkpoint of a run")
     p.add_argument("--run", required=True)
     p.add_argument("--episodes", type=_positive_int, default=100)
+    p.add_argument(
+        "--stochastic",
+        action="store_true",
+        help="sample actions as in training (writes eval_stochastic.json; default: the "
+        "deterministic policies, as the training's evaluations, into eval.json)",
+    )
     p.set_defaults(fn=_cmd_eval)
 
     p = sub.add_parser("plot", help="success curves of one or more runs or sweeps")

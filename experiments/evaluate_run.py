@@ -1,4 +1,4 @@
-"""`piper-jax eval --run DIR`: deterministic policies of the last checkpoint on fresh episodes."""
+"""`piper-jax eval --run DIR`: the last checkpoint's policies on fresh episodes."""
 
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ import numpy as np
 import piper_jax as pj
 from experiments import run_dir
 from experiments.errors import UsageError
+from piper_jax import hierarchy
 
 
 def load_latest(out: str, **config_changes) -> tuple[pj.Trainer, pj.TrainState, dict, int]:
@@ -51,26 +52,57 @@ def write_rows(rows: list[dict], out: str | None) -> None:
             json.dump(rows, f, indent=1)
 
 
-def run(out: str, episodes: int, seed: int = 12345) -> int:
+def run(out: str, episodes: int, seed: int = 12345, stochastic: bool = False) -> int:
+    """Evaluates the last checkpoint of `out` and writes `eval.json` (`eval_stochastic.json`).
+
+    Deterministic policies by default, as the training's evaluations; `stochastic` samples
+    actions as in training, so the two files together say how much of a run's success its
+    exploration noise carries.
+    """
     trainer, state, record, chunk = load_latest(out, eval_episodes=episodes)
     members = [tuple(m) for m in record["members"]]
     keys = jax.random.split(jax.random.PRNGKey(seed), len(members))
-    success = np.asarray(jax.jit(jax.vmap(trainer.evaluate))(state, keys))
+
+    def outcome(s, k):
+        ep = trainer.eval_rollout(s, k, not stochastic)
+        # [episodes, steps + 1, goal]: whether the goal was ever reached, and how far the
+        # achieved goal still travels in the last fifth of the episode (a policy that stalls
+        # just outside the success radius moves it little there)
+        ag = ep.ag
+        reached = trainer.env.is_success(ag, ep.desired_goal[:, None, :]).any(axis=-1)
+        tail = max(1, (ag.shape[1] - 1) // 5)
+        moved = jnp.linalg.norm(jnp.diff(ag[:, -tail - 1 :], axis=1), axis=-1).sum(axis=-1)
+        return ep.success, hierarchy.final_distance(ep), reached, moved
+
+    success, distance, reached, moved = jax.device_get(jax.jit(jax.vmap(outcome))(state, keys))
     result = {
         "chunk": chunk,
         "env_steps": chunk * trainer.env_steps_per_chunk,
         "episodes": episodes,
+        "policy": "stochastic" if stochastic else "deterministic",
         "runs": [
-            {"variant": v, "seed": s, "success": float(success[j].mean())}
+            {
+                "variant": v,
+                "seed": s,
+                "success": float(np.mean(success[j])),
+                "final_distance": float(np.mean(distance[j])),
+                "final_distance_median": float(np.median(distance[j])),
+                "reached_during": float(np.mean(reached[j])),
+                "last_fifth_moved": float(np.mean(moved[j])),
+            }
             for j, (v, s) in enumerate(members)
         ],
     }
-    with open(os.path.join(out, "eval.json"), "w") as f:
+    name = "eval_stochastic.json" if stochastic else "eval.json"
+    with open(os.path.join(out, name), "w") as f:
         json.dump(result, f, indent=1)
     for r in result["runs"]:
         print(
             f"{r['variant']:16s} seed {r['seed']:<4d} success {r['success']:.3f} "
-            f"({episodes} episodes, env steps {result['env_steps']})"
+            f"final distance {r['final_distance']:.3f} (median {r['final_distance_median']:.3f}) "
+            f"reached during {r['reached_during']:.3f} last fifth moved "
+            f"{r['last_fifth_moved']:.4f} ({episodes} {result['policy']} episodes, "
+            f"env steps {result['env_steps']})"
         )
     return 0
 

@@ -86,6 +86,9 @@ class Trainer:
     high_batch: Callable[[TrainState, jax.Array], sac.Transition] | None
     train: Callable[[jax.Array, HParams], tuple[TrainState, dict]]
     evaluate: Callable[[TrainState, jax.Array], jax.Array]
+    # `eval_episodes` fresh episodes `(state, key, deterministic)`: with False, the policies act
+    # as in training (sampled actions; HAC's subgoal tests), for `piper-jax eval --stochastic`
+    eval_rollout: Callable[[TrainState, jax.Array, bool], hierarchy.Episode]
     episode: Callable[..., hierarchy.Episode]  # (state, key, deterministic, record_physics)
     # The low level pursuing the demo's waypoints from the demo's start: (reached [n], success);
     # None without a demonstration or a learned low level under a high one.
@@ -602,8 +605,10 @@ def make_train(config: TrainConfig) -> Trainer:
             metrics["high/subgoal_distance"] = distance.mean()
         return state, metrics
 
-    def _eval_episodes(state: TrainState, key: jax.Array) -> hierarchy.Episode:
-        return _rollout(state, key, jnp.bool_(False), True, config.eval_episodes)
+    def _eval_episodes(
+        state: TrainState, key: jax.Array, deterministic: bool = True
+    ) -> hierarchy.Episode:
+        return _rollout(state, key, jnp.bool_(False), deterministic, config.eval_episodes)
 
     def evaluate(state: TrainState, key: jax.Array) -> jax.Array:
         """Success of the deterministic policies on `eval_episodes` fresh episodes, `[episodes]`."""
@@ -649,6 +654,7 @@ def make_train(config: TrainConfig) -> Trainer:
         high_batch=p(high_batch) if high_spec is not None else None,
         train=p(train),
         evaluate=p(evaluate),
+        eval_rollout=p(_eval_episodes),
         episode=p(episode),
         follow_demo=p(follow_demo) if follows_demo else None,
         parts=TrainerParts(

@@ -302,6 +302,13 @@ def test_eval_and_plot(full_run, tmp_path):
     assert res.returncode == 0, res.stderr
     ev = json.loads(Path(os.path.join(out, "eval.json")).read_text())
     assert [r["seed"] for r in ev["runs"]] == [0, 1] and ev["episodes"] == 3
+    assert ev["policy"] == "deterministic"
+    # the same episodes' resets with sampled actions: the trajectories, so where they end, differ
+    assert main(["eval", "--run", out, "--episodes", "3", "--stochastic"]) == 0
+    sto = json.loads(Path(os.path.join(out, "eval_stochastic.json")).read_text())
+    assert sto["policy"] == "stochastic" and [r["seed"] for r in sto["runs"]] == [0, 1]
+    distances = [[r["final_distance"] for r in e["runs"]] for e in (ev, sto)]
+    assert all(d > 0 for d in distances[1]) and distances[0] != distances[1]
     png = str(tmp_path / "p.png")
     assert main(["plot", out, "--out", png]) == 0 and os.path.getsize(png) > 1000
     policy = str(tmp_path / "policy.msgpack")

@@ -36,6 +36,9 @@ class ManipulationConfig(EnvConfig):
     physics_dt: float = 0.005
     n_substeps: int = 8
     fixed_positions: bool = False  # the release's fixed object start and goal
+    # SAC-Dense's staged reward: -reach_weight * ||gripper - reach point|| - ||achieved - goal||;
+    # 0 drops the reach stage (a probe of where its deterministic policy stalls, RESULTS.md)
+    dense_reach_weight: float = 1.0
 
 
 def quat_rotate(quat: jax.Array, vec: jax.Array) -> jax.Array:
@@ -178,9 +181,9 @@ class ManipulationEnv(Env):
         return state.obs["observation"][3:6]
 
     def dense_reward(self, state: State) -> jax.Array:
-        """Staged: -||gripper - reach point|| - ||achieved - desired||."""
+        """Staged: -w ||gripper - reach point|| - ||achieved - desired|| (w: dense_reach_weight)."""
         grip = state.obs["observation"][:3]
-        reach = jnp.linalg.norm(grip - self.reach_point(state))
+        reach = self.config.dense_reach_weight * jnp.linalg.norm(grip - self.reach_point(state))
         return -reach - goal_distance(state.obs["achieved_goal"], state.obs["desired_goal"])
 
 

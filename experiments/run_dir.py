@@ -37,6 +37,19 @@ def env_config_to_json(env) -> dict:
     return config_to_json(env.config)
 
 
+def env_differences(env, written: dict | None) -> list[str]:
+    """The env config fields where `env` differs from a run's `written` "env" record (none
+    without one). A field the record predates counts only if `env` moved it off its default:
+    an option added later with a default that keeps the old behaviour changes nothing."""
+    if written is None:
+        return []
+    now = env_config_to_json(env)
+    defaults = config_to_json(type(env.config)())
+    return sorted(
+        k for k, v in now.items() if (written[k] != v if k in written else v != defaults.get(k))
+    )
+
+
 def config_from_json(data: dict) -> pj.TrainConfig:
     """The TrainConfig written by `config_to_json`; a field the file predates takes the value the
     run had then (`config_history`), any other missing one its default."""

@@ -300,9 +300,8 @@ def resume(out: str, args=None) -> int:
         # the chunks after the resume would differ in kind from those before, unrecorded
         raise UsageError(f"cannot resume {out!r} with a different config: deterministic")
     trainer = pj.make_train(cfg)
-    env_now = run_dir.env_config_to_json(trainer.env)
-    if "env" in record and record["env"] != env_now:
-        changed = sorted(k for k, v in env_now.items() if record["env"].get(k) != v)
+    changed = run_dir.env_differences(trainer.env, record.get("env"))
+    if changed:
         raise UsageError(
             f"cannot resume {out!r}: the env's defaults changed since it was written "
             f"({', '.join(changed)}); name the old values with --set env_overrides=... in a new run"

@@ -506,3 +506,17 @@ def test_saturated_actor_is_warned_once(capsys):
     assert "pre-tanh mean 812" in err
     _warn_saturated(rows, set())  # without the action size there is no actor check
     assert "warning" not in capsys.readouterr().err
+
+
+def test_env_differences_ignore_fields_a_run_predates_at_their_defaults():
+    import envs_mjx
+    from experiments import run_dir
+
+    env = envs_mjx.make("push")
+    written = run_dir.env_config_to_json(env)
+    assert run_dir.env_differences(env, written) == [] and run_dir.env_differences(env, None) == []
+    older = {k: v for k, v in written.items() if k != "dense_reach_weight"}
+    assert run_dir.env_differences(env, older) == []  # added later, at its old behaviour
+    probe = envs_mjx.make("push", dense_reach_weight=0.0)
+    assert run_dir.env_differences(probe, older) == ["dense_reach_weight"]
+    assert run_dir.env_differences(env, {**written, "horizon": 50}) == ["horizon"]

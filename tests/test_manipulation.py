@@ -167,6 +167,11 @@ def test_dense_reward_improves_during_demo(task):
     r0, r1 = float(task.env.dense_reward(first)), float(task.env.dense_reward(last))
     assert np.isfinite(r0) and np.isfinite(r1) and r0 <= 0 and r1 <= 0
     assert r1 > r0
+    # without its reach stage the reward is the goal distance alone (dense_reach_weight=0)
+    goal_only = envs_mjx.make(task.env.name, dense_reach_weight=0.0)
+    distance = np.linalg.norm(first.obs["achieved_goal"] - first.obs["desired_goal"])
+    np.testing.assert_allclose(float(goal_only.dense_reward(first)), -distance, rtol=1e-6)
+    assert float(goal_only.dense_reward(first)) > r0  # the reach term costs something at reset
 
 
 def test_hand_stays_above_table(task):

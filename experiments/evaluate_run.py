@@ -65,11 +65,11 @@ def run(out: str, episodes: int, seed: int = 12345, stochastic: bool = False) ->
 
     def outcome(s, k):
         ep = trainer.eval_rollout(s, k, not stochastic)
-        # [episodes, steps + 1, goal]: whether the goal was ever reached, and how far the
-        # achieved goal still travels in the last fifth of the episode (a policy that stalls
-        # just outside the success radius moves it little there)
+        # [episodes, steps + 1, goal]: whether the goal was reached after any step (the reset
+        # itself not counted), and how far the achieved goal still travels in the last fifth of
+        # the episode (a policy that stalls just outside the success radius moves it little)
         ag = ep.ag
-        reached = trainer.env.is_success(ag, ep.desired_goal[:, None, :]).any(axis=-1)
+        reached = trainer.env.is_success(ag[:, 1:], ep.desired_goal[:, None, :]).any(axis=-1)
         tail = max(1, (ag.shape[1] - 1) // 5)
         moved = jnp.linalg.norm(jnp.diff(ag[:, -tail - 1 :], axis=1), axis=-1).sum(axis=-1)
         return ep.success, hierarchy.final_distance(ep), reached, moved

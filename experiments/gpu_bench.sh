@@ -201,7 +201,9 @@ case "$what" in
         deterministic) replay_compare plain deterministic ;;
         deterministic_again) replay_compare deterministic deterministic_again ;;
       esac
-      small_files /tmp/replay | tar czf "$out/replay.tgz" --null -T -
+      # to a side file first: a call killed mid-tar keeps the last whole archive
+      small_files /tmp/replay | tar czf "$out/replay.tgz.part" --null -T - \
+        && mv "$out/replay.tgz.part" "$out/replay.tgz"
     done ;;
   pebble_probe)
     # `pebble_probe [TASK]`: why PEBBLE-Dense fails at the paper's size (RESULTS.md, "Why

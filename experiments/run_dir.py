@@ -39,15 +39,17 @@ def env_config_to_json(env) -> dict:
 
 def env_differences(env, written: dict | None) -> list[str]:
     """The env config fields where `env` differs from a run's `written` "env" record (none
-    without one). A field the record predates counts only if `env` moved it off its default:
-    an option added later with a default that keeps the old behaviour changes nothing."""
+    without one), fields the env no longer has included. A field the record predates counts
+    only if `env` moved it off its default: an option added later with a default that keeps the
+    old behaviour changes nothing."""
     if written is None:
         return []
     now = env_config_to_json(env)
     defaults = config_to_json(type(env.config)())
-    return sorted(
+    changed = {
         k for k, v in now.items() if (written[k] != v if k in written else v != defaults.get(k))
-    )
+    }
+    return sorted(changed | (set(written) - set(now)))
 
 
 def config_from_json(data: dict) -> pj.TrainConfig:

@@ -309,6 +309,10 @@ def test_eval_and_plot(full_run, tmp_path):
     assert sto["policy"] == "stochastic" and [r["seed"] for r in sto["runs"]] == [0, 1]
     distances = [[r["final_distance"] for r in e["runs"]] for e in (ev, sto)]
     assert all(d > 0 for d in distances[1]) and distances[0] != distances[1]
+    for r in ev["runs"] + sto["runs"]:
+        # success is the last step's, so never above "reached after some step"
+        assert 0 <= r["success"] <= r["reached_during"] <= 1 and r["last_fifth_moved"] >= 0
+        assert r["final_distance_median"] > 0
     png = str(tmp_path / "p.png")
     assert main(["plot", out, "--out", png]) == 0 and os.path.getsize(png) > 1000
     policy = str(tmp_path / "policy.msgpack")
@@ -520,3 +524,4 @@ def test_env_differences_ignore_fields_a_run_predates_at_their_defaults():
     probe = envs_mjx.make("push", dense_reach_weight=0.0)
     assert run_dir.env_differences(probe, older) == ["dense_reach_weight"]
     assert run_dir.env_differences(env, {**written, "horizon": 50}) == ["horizon"]
+    assert run_dir.env_differences(env, {**written, "gone": 1}) == ["gone"]  # a removed field

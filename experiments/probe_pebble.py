@@ -105,10 +105,11 @@ def probe(
     def member(one: pj.TrainState, norm, key: jax.Array) -> dict:
         inputs = functools.partial(sac.preprocess_with_action, low_spec, norm)  # as training's
         ens = lambda o, g, a: pebble.reward(spec, one.pebble.params, inputs(o, g, a))
-        # the ensemble-mean return of a segment batch
-        ret = lambda o, g, a: pebble.member_returns(spec, one.pebble.params, inputs, o, g, a).mean(
-            0
-        )
+
+        def ret(o, g, a):
+            """The ensemble-mean return of a segment batch."""
+            return pebble.member_returns(spec, one.pebble.params, inputs, o, g, a).mean(0)
+
         lab = one.pebble.labels
         r1 = ret(lab.data.obs1, lab.data.goal1, lab.data.action1)
         r2 = ret(lab.data.obs2, lab.data.goal2, lab.data.action2)

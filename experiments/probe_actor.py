@@ -56,16 +56,16 @@ def _summary(read: dict) -> dict:
 
 
 def loss_term_gradients(
-    spec: sac.SACSpec, member: pj.TrainState, obs, goal, samples: int = 8
+    spec: sac.SACSpec, level: sac.SACState, obs, goal, weight=1.0, samples: int = 8
 ) -> dict:
-    """Gradient of the SAC actor loss's two terms (`alpha logp`, `-min Q`, each weighted as in
-    the loss with a demo) on the actor's output-layer bias, averaged over action samples."""
-    x = sac.preprocess(spec, member.low.normalizer, obs, goal)
-    alpha = jnp.exp(member.low.log_alpha)
-    weight = member.hparams.actor_loss_weight_with_demo
+    """Gradient of the SAC actor loss's two terms (`alpha logp`, `-min Q`, each times `weight`,
+    the SAC part's weight in the level's loss) on the actor's output-layer bias, averaged over
+    action samples."""
+    x = sac.preprocess(spec, level.normalizer, obs, goal)
+    alpha = jnp.exp(level.log_alpha)
 
     def terms(params, key):
-        *_, logp, q = sac.policy_sample(spec, params, member.low.critic, x, key)
+        *_, logp, q = sac.policy_sample(spec, params, level.critic, x, key)
         return {"entropy": weight * jnp.mean(alpha * logp), "q": weight * jnp.mean(-q)}
 
     def output_bias(tree):
@@ -80,7 +80,7 @@ def loss_term_gradients(
         def term(params, key, name=name):
             return terms(params, key)[name]
 
-        grads = [output_bias(jax.grad(term)(member.low.actor, k)) for k in keys]
+        grads = [output_bias(jax.grad(term)(level.actor, k)) for k in keys]
         g = np.mean(np.asarray(grads), axis=0)
         out[name] = {
             "mean_bias": g[: spec.action_size].tolist(),
@@ -105,8 +105,10 @@ def probe(out: str, states: int = 4096, seed: int = 0) -> list[dict]:
             goal = np.asarray(data.goal[:n]).reshape(-1, data.goal.shape[-1])
             pick = rng.choice(obs.shape[0], min(states, obs.shape[0]), replace=False)
             row["agent"] = _summary(_read(spec, member, obs[pick], goal[pick]))
+            # with a demo the SAC terms are weighted in the low level's loss
+            weight = member.hparams.actor_loss_weight_with_demo
             row["agent_loss_term_gradients"] = loss_term_gradients(
-                spec, member, obs[pick], goal[pick]
+                spec, member.low, obs[pick], goal[pick], weight
             )
         if member.demo_buffer is not None:
             demo = member.demo_buffer.data

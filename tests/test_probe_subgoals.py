@@ -77,3 +77,21 @@ def test_actor_probe_reads_agent_and_demo_states(toy_run):
         grads = row["agent_loss_term_gradients"][term]
         assert len(grads["mean_bias"]) == len(grads["log_std_bias"]) == 4
         assert np.isfinite(grads["log_std_bias"]).all()
+
+
+def test_high_critic_probe_reads_the_high_level(toy_run):
+    from experiments import probe_high_critic
+
+    rows = probe_high_critic.probe(toy_run, states=8, actions=4, radius=0.1)
+    assert [(r["variant"], r["seed"]) for r in rows] == [("hier", 0), ("hier", 1)]
+    for r in rows:
+        assert r["states"] == 8
+        for name in ("q_actor", "q_uniform", "actor_entropy"):
+            assert np.isfinite(r[name])
+        assert 0.0 <= r["q_spread_std"] <= r["q_spread_range"]
+        assert r["q_local_range"] >= 0.0
+        assert 0.0 <= r["actor_beats_uniform"] <= 1.0
+        for term in ("entropy", "q"):
+            grads = r["loss_term_gradients"][term]
+            assert len(grads["mean_bias"]) == len(grads["log_std_bias"]) == 3  # subgoal dims
+            assert np.isfinite(grads["log_std_bias"]).all()

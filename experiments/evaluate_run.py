@@ -35,6 +35,15 @@ def load_latest(out: str, **config_changes) -> tuple[pj.Trainer, pj.TrainState, 
     return trainer, state, record, chunk
 
 
+def sample_states(obs, goal, count: int, rng: np.random.Generator):
+    """`count` rows (without replacement) of (obs, goal) arrays shaped `[..., dim]`, flattened
+    over their leading axes: the probes' sample of buffer states."""
+    obs, goal = np.asarray(obs), np.asarray(goal)
+    obs, goal = obs.reshape(-1, obs.shape[-1]), goal.reshape(-1, goal.shape[-1])
+    pick = rng.choice(obs.shape[0], min(count, obs.shape[0]), replace=False)
+    return obs[pick], goal[pick]
+
+
 def probe_parser(prog: str, description: str | None) -> argparse.ArgumentParser:
     """The command line shared by the checkpoint probes: --run DIR and --out FILE."""
     parser = argparse.ArgumentParser(prog=prog, description=description)

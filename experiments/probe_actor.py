@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import piper_jax as pj
-from experiments.evaluate_run import load_latest, probe_parser, write_rows
+from experiments.evaluate_run import load_latest, probe_parser, sample_states, write_rows
 from piper_jax import sac
 from piper_jax.networks import Actor
 
@@ -101,14 +101,13 @@ def probe(out: str, states: int = 4096, seed: int = 0) -> list[dict]:
         row = {"variant": variant, "seed": s, "chunk": chunk}
         if member.low_buffer is not None and int(member.low_buffer.size) > 0:
             data, n = member.low_buffer.data, int(member.low_buffer.size)
-            obs = np.asarray(data.obs[:n, :-1]).reshape(-1, data.obs.shape[-1])
-            goal = np.asarray(data.goal[:n]).reshape(-1, data.goal.shape[-1])
-            pick = rng.choice(obs.shape[0], min(states, obs.shape[0]), replace=False)
-            row["agent"] = _summary(_read(spec, member, obs[pick], goal[pick]))
-            # with a demo the SAC terms are weighted in the low level's loss
-            weight = member.hparams.actor_loss_weight_with_demo
+            obs, goal = sample_states(data.obs[:n, :-1], data.goal[:n], states, rng)
+            row["agent"] = _summary(_read(spec, member, obs, goal))
+            # the SAC terms are weighted in the low level's loss only where it has the BC term
+            demo = trainer.config.low_learns_from_demo
+            weight = member.hparams.actor_loss_weight_with_demo if demo else 1.0
             row["agent_loss_term_gradients"] = loss_term_gradients(
-                spec, member.low, obs[pick], goal[pick], weight
+                spec, member.low, obs, goal, weight
             )
         if member.demo_buffer is not None:
             demo = member.demo_buffer.data

@@ -17,10 +17,15 @@ drawn uniformly from the normalised subgoal box [-1, 1]^d:
 - `actor_entropy`: the high actor's mean sampled -log pi on those states (near d log 2 = 2.08
   for three dimensions when it draws uniformly);
 - `loss_term_gradients`: the SAC actor loss's entropy and Q terms' gradients on the actor's
-  output-layer bias, per subgoal dimension (`probe_actor`'s split, on the high level).
+  output-layer bias, per subgoal dimension (`probe_actor`'s split, on the high level; the
+  high level's action L2 term, 0 by default, is left out).
 
-A critic that rates every subgoal alike (a spread near zero) leaves the entropy term as the high
-actor's only pull: RESULTS.md reads HAC's high level spreading out on push and hollow that way.
+With SAC's entropy weight fixed, a critic flatter around the actor's subgoal (a smaller
+`q_local_range`) lets the entropy term hold a wider high policy: RESULTS.md reads HAC's high
+level spreading out on push and hollow that way. Near the box's edge the local subgoals are
+clipped onto it, which shrinks `q_local_range` for an actor whose subgoals sit there. For RAPS
+the high action is a primitive's choice and parameters, not a subgoal; the numbers still read
+its critic over that action box.
 
     python -m experiments.probe_high_critic --run runs/push/hac --states 1024 --radius 0.1
 """
@@ -33,10 +38,9 @@ import numpy as np
 
 import piper_jax as pj
 from experiments.errors import UsageError
-from experiments.evaluate_run import load_latest, probe_parser, write_rows
+from experiments.evaluate_run import load_latest, probe_parser, sample_states, write_rows
 from experiments.probe_actor import loss_term_gradients
 from piper_jax import sac
-from piper_jax.networks import sample_tanh_gaussian
 
 
 def high_states(member: pj.TrainState, states: int, rng: np.random.Generator):
@@ -46,9 +50,7 @@ def high_states(member: pj.TrainState, states: int, rng: np.random.Generator):
     obs = np.asarray(data.obs[:n, :-1])  # [episodes, windows, obs]
     task_goal = np.asarray(data.desired_goal[:n])[:, None]
     goal = np.broadcast_to(task_goal, (*obs.shape[:2], task_goal.shape[-1]))
-    obs, goal = obs.reshape(-1, obs.shape[-1]), goal.reshape(-1, goal.shape[-1])
-    pick = rng.choice(obs.shape[0], min(states, obs.shape[0]), replace=False)
-    return obs[pick], goal[pick]
+    return sample_states(obs, goal, states, rng)
 
 
 def critic_reads(
@@ -64,16 +66,15 @@ def critic_reads(
     `radius` of the actor's, per state, and the actor's sampled entropy there."""
     k_uniform, k_local, k_sample = jax.random.split(key, 3)
     x = sac.preprocess(spec, level.normalizer, obs, goal)
-    mean, log_std = spec.actor_net.apply(level.actor, x)
-    q_actor = spec.critic_net.apply(level.critic, x, jnp.tanh(mean)).min(-1)
+    mean, _, _, logp, _ = sac.policy_sample(spec, level.actor, level.critic, x, k_sample)
+    q_at = jax.vmap(lambda a: spec.critic_net.apply(level.critic, x, a).min(-1))
+    q_actor = q_at(jnp.tanh(mean)[None])[0]
     uniform = jax.random.uniform(
         k_uniform, (actions, *mean.shape), minval=-1.0, maxval=1.0, dtype=mean.dtype
     )
-    q_at = jax.vmap(lambda a: spec.critic_net.apply(level.critic, x, a).min(-1))
     q_uniform = q_at(uniform)
     nudge = jax.random.uniform(k_local, uniform.shape, minval=-radius, maxval=radius)
     q_local = q_at(jnp.clip(jnp.tanh(mean) + nudge, -1.0, 1.0))
-    _, logp = sample_tanh_gaussian(k_sample, mean, log_std)
     return {
         "q_actor": np.asarray(q_actor),
         "q_uniform": np.asarray(q_uniform).T,  # [states, actions]
@@ -125,7 +126,9 @@ def probe(
 def main(argv: list[str] | None = None) -> int:
     parser = probe_parser("probe_high_critic", __doc__)
     parser.add_argument("--states", type=int, default=1024, help="high-level states to sample")
-    parser.add_argument("--actions", type=int, default=64, help="uniform subgoals per state")
+    parser.add_argument(
+        "--actions", type=int, default=64, help="uniform and local subgoals per state"
+    )
     parser.add_argument(
         "--radius", type=float, default=0.1, help="half-width of the actor's neighbourhood"
     )

@@ -186,6 +186,13 @@ class TrainConfig:
         return self.variant == "sac_dense"
 
     @property
+    def low_learns_from_demo(self) -> bool:
+        """Whether the low (or flat) level's batches hold demo rows and its actor loss has the
+        Q-filtered BC term: `use_demo`, except on the maze (whose demo only seeds DAC) and for
+        RAPS (no low-level learner)."""
+        return self.use_demo and self.task != "maze" and not self.primitives
+
+    @property
     def pebble(self) -> bool:
         """PEBBLE-Dense: an ensemble reward model from scripted-teacher preferences."""
         return self.variant == "pebble_dense"

@@ -173,7 +173,7 @@ def make_train(config: TrainConfig) -> Trainer:
     # The paper gives every method one demonstration except on maze; DAC cannot work without one,
     # so on maze it reads the BFS planner's demonstration for its discriminator only (no BC).
     # RAPS has no low-level policy to imitate the demonstration with.
-    use_demo = config.use_demo and config.task != "maze" and not config.primitives
+    use_demo = config.low_learns_from_demo
     need_demo = use_demo or config.discriminator
     disc_spec = discriminator.DiscSpec(
         hidden=tuple(config.reward_hidden), in_size=low_spec.in_size + low_spec.action_size

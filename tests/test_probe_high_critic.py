@@ -1,28 +1,20 @@
-"""The high-level critic probe's summary on hand-made critic reads with known answers (the probe
-on a trained toy run is in test_probe_subgoals.py, marked slow)."""
+"""The high-level critic probe's pieces with known answers: the summary on hand-made reads, the
+states it samples from a hand-built buffer, the critic reads of a fresh level (the probe on a
+trained toy run is in test_probe_subgoals.py, marked slow)."""
 
+import dataclasses
 import types
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from toy import TINY_SAC_SPEC
 
 from experiments.probe_high_critic import critic_reads, high_states, summarise
 from piper_jax import sac
 
-SPEC = sac.SACSpec(
-    obs_size=3,
-    goal_size=2,
-    action_size=3,
-    hidden=(16, 16),
-    activation="relu",
-    gamma=0.99,
-    q_min=-100.0,
-    q_max=0.0,
-    norm_eps=0.01,
-    norm_clip=5.0,
-    obs_clip=200.0,
-)
+# three subgoal dimensions, as the manipulation tasks' high level has
+SPEC = dataclasses.replace(TINY_SAC_SPEC, action_size=3)
 
 
 def _read(q_actor, q_uniform, q_local, entropy=0.5):

@@ -4,6 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from toy import TINY_SAC_SPEC
 
 import envs_mjx
 from piper_jax import buffers, her, sac
@@ -12,19 +13,7 @@ from piper_jax.hierarchy import LowEpisode
 from piper_jax.networks import sample_tanh_gaussian
 from piper_jax.normalizer import Normalizer
 
-SPEC = sac.SACSpec(
-    obs_size=3,
-    goal_size=2,
-    action_size=2,
-    hidden=(16, 16),
-    activation="relu",
-    gamma=0.9,
-    q_min=-100.0,
-    q_max=0.0,
-    norm_eps=0.01,
-    norm_clip=5.0,
-    obs_clip=200.0,
-)
+SPEC = TINY_SAC_SPEC
 
 
 def test_tanh_gaussian_logp_matches_change_of_variables():

@@ -1,6 +1,7 @@
 """Toy-size training configurations shared by the trainer and preference tests."""
 
 import piper_jax as pj
+from piper_jax import sac
 
 TINY = dict(
     num_envs=2,
@@ -16,6 +17,20 @@ TINY = dict(
     eval_episodes=2,
     demo_candidates=2,
     eval_demo_follow=False,  # one more rollout to compile; tests/test_probe_subgoals.py checks it
+)
+# A SAC level small enough for unit tests of the losses and the probes.
+TINY_SAC_SPEC = sac.SACSpec(
+    obs_size=3,
+    goal_size=2,
+    action_size=2,
+    hidden=(16, 16),
+    activation="relu",
+    gamma=0.9,
+    q_min=-100.0,
+    q_max=0.0,
+    norm_eps=0.01,
+    norm_clip=5.0,
+    obs_clip=200.0,
 )
 # An open maze with goals within 3 cells and 60-step episodes: cheap, and learnable.
 MAZE_EASY = (("layout", "open"), ("goal_radius_cells", 3), ("horizon", 60))

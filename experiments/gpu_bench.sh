@@ -15,6 +15,8 @@
 #               key give one curve on the card, and at what cost (piper-jax compare)
 #   pebble_probe [TASK] -> PEBBLE-Dense to the budget with and without PEBBLE's recent queries,
 #               then experiments/probe_pebble on each (does its reward rank fresh pairs?)
+#   hac_probe [TASK] -> HAC with and without its subgoal tests side by side, then
+#               experiments/probe_high_critic on each (does its high critic flatten?)
 #   evidence -> reproduce maze "piper hier" with an evaluation every 36k env steps
 #               (EVIDENCE_VARIANTS="piper" runs only those, each group its own process)
 #   detach MODE ... / await SECONDS -> run a measurement longer than one call, then follow it
@@ -52,6 +54,24 @@ paper_sweep() {
   XLA_PYTHON_CLIENT_MEM_FRACTION=$mem timeout "${REPRODUCE_TIMEOUT:-540}" \
     python3 -m experiments sweep --seeds 0 1 2 3 4 --preset paper --eval-episodes 50 \
     --checkpoint-every 1000000000 --out "$dir" "$@" >"$log" 2>&1
+}
+# probe_pair TASK VARIANT NAME=SETTING NAME=SETTING [sweep options]: the probes' two runs side
+# by side, each `piper-jax sweep` of VARIANT on TASK at the paper's preset (seeds 0-4, 32 envs
+# per seed) with its one `--set SETTING`, into /tmp/NAME; PROBE_TIMEOUT (default 540 s) stops a
+# run with SIGINT, so a cut run still saves its checkpoint for the probe that follows.
+probe_pair() {
+  local task=$1 variant=$2 pair run; shift 2
+  local pairs=("$1" "$2"); shift 2
+  for pair in "${pairs[@]}"; do
+    run=${pair%%=*}
+    rm -rf "/tmp/$run"  # a warm machine's earlier run would be resumed, not trained
+    XLA_PYTHON_CLIENT_MEM_FRACTION=0.4 timeout -s INT -k 60 "${PROBE_TIMEOUT:-540}" \
+      python3 -m experiments sweep --seeds 0 1 2 3 4 --preset paper --eval-episodes 50 \
+      --checkpoint-every 1000000000 --out "/tmp/$run" --tasks "$task" \
+      --variants "$variant" --num-envs 32 --set "${pair#*=}" "$@" \
+      >"$out/$run.log" 2>&1 &
+  done
+  wait
 }
 case "$what" in
   envs|train|fusion|seeds|stages|memory)
@@ -212,20 +232,11 @@ case "$what" in
     # buffered episode (the default) and from the 100 latest (PEBBLE's own, pebble_recent=100);
     # then experiments/probe_pebble on each run's last checkpoint, on the latest 200 episodes
     # and on the first PROBE_FIRST (default 1600: at 32 envs the default's 50 sessions fall in
-    # the first 50 training steps, 1,600 episodes). PROBE_TIMEOUT (default 540 s) stops a run
-    # with SIGINT, so a cut run still saves its checkpoint. Brings back the probes' JSON, the
-    # runs' logs and their report (OUT/results_pebble_probe).
+    # the first 50 training steps, 1,600 episodes). PROBE_TIMEOUT as in probe_pair. Brings
+    # back the probes' JSON, the runs' logs and their report (OUT/results_pebble_probe).
     task=${1:-maze}; [[ $# -gt 0 ]] && shift
-    for recent in 0 100; do
-      run=pebble_probe_${task}_recent$recent
-      rm -rf "/tmp/$run"  # a warm machine's earlier run would be resumed, not trained
-      XLA_PYTHON_CLIENT_MEM_FRACTION=0.4 timeout -s INT -k 60 "${PROBE_TIMEOUT:-540}" \
-        python3 -m experiments sweep --seeds 0 1 2 3 4 --preset paper --eval-episodes 50 \
-        --checkpoint-every 1000000000 --out "/tmp/$run" --tasks "$task" \
-        --variants pebble_dense --num-envs 32 --set pebble_recent=$recent "$@" \
-        >"$out/$run.log" 2>&1 &
-    done
-    wait
+    probe_pair "$task" pebble_dense "pebble_probe_${task}_recent0=pebble_recent=0" \
+      "pebble_probe_${task}_recent100=pebble_recent=100" "$@"
     for recent in 0 100; do
       dir=/tmp/pebble_probe_${task}_recent$recent/$task/pebble_dense
       name=probe_pebble_${task}_recent$recent
@@ -236,6 +247,22 @@ case "$what" in
         | tee -a "$out/$name.log"
     done
     python3 -m experiments report /tmp/pebble_probe_"$task"_* --out "$out/results_pebble_probe"
+    ;;
+  hac_probe)
+    # `hac_probe [TASK]`: does HAC's high level spread out at the paper's size because of its
+    # subgoal tests (RESULTS.md, "HAC's subgoal tests and its high level's drift on push", seen
+    # on the CPU's middle size)? HAC with Levy et al.'s 30% tests and with none, side by side
+    # (probe_pair), then experiments/probe_high_critic on each run's last checkpoint. Brings
+    # back the probes' JSON and logs, the runs' logs and their report (OUT/results_hac_probe).
+    task=${1:-push}; [[ $# -gt 0 ]] && shift
+    probe_pair "$task" hac "hac_probe_${task}_tests=subgoal_test_fraction=0.3" \
+      "hac_probe_${task}_no_tests=subgoal_test_fraction=0" "$@"
+    for name in tests no_tests; do
+      probe=probe_high_critic_${task}_$name
+      python3 -m experiments.probe_high_critic --run "/tmp/hac_probe_${task}_$name/$task/hac" \
+        --out "$out/$probe.json" 2>&1 | grep -v warp | tee "$out/$probe.log"
+    done
+    python3 -m experiments report /tmp/hac_probe_"$task"_* --out "$out/results_hac_probe"
     ;;
   series)
     # `series 'STEP' ...`: each STEP a shell command line, run in turn (eval'd, so a step may

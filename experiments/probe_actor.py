@@ -104,8 +104,8 @@ def probe(out: str, states: int = 4096, seed: int = 0) -> list[dict]:
             obs, goal = sample_states(data.obs[:n, :-1], data.goal[:n], states, rng)
             row["agent"] = _summary(_read(spec, member, obs, goal))
             # the SAC terms are weighted in the low level's loss only where it has the BC term
-            demo = trainer.config.low_learns_from_demo
-            weight = member.hparams.actor_loss_weight_with_demo if demo else 1.0
+            has_bc = trainer.config.low_learns_from_demo
+            weight = member.hparams.actor_loss_weight_with_demo if has_bc else 1.0
             row["agent_loss_term_gradients"] = loss_term_gradients(
                 spec, member.low, obs, goal, weight
             )

@@ -106,7 +106,7 @@ def probe(
     spec = trainer.parts.high_spec
     if spec is None:
         raise UsageError("probe_high_critic needs a hierarchical run (a high-level critic)")
-    rng = np.random.default_rng(seed)
+    rng, key = np.random.default_rng(seed), jax.random.PRNGKey(seed)
     rows = []
     for j, (variant, s) in enumerate(tuple(m) for m in record["members"]):
         member = jax.tree.map(lambda a, j=j: a[j], state)
@@ -115,7 +115,6 @@ def probe(
             rows.append(row)
             continue
         obs, goal = high_states(member, states, rng)
-        key = jax.random.PRNGKey(seed)
         read = critic_reads(spec, member.high, obs, goal, actions, radius, key)
         row.update(summarise(read))
         row["loss_term_gradients"] = loss_term_gradients(spec, member.high, obs, goal)

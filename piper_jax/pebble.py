@@ -109,12 +109,19 @@ def init(spec: PebbleSpec, key: jax.Array, example: LabelledPair) -> PebbleState
 
 
 def sample_segments(
-    key: jax.Array, buf: BufferState, count: int, length: int, recent: int = 0
+    key: jax.Array,
+    buf: BufferState,
+    count: int,
+    length: int,
+    recent: int = 0,
+    episodes: jax.Array | None = None,
 ) -> Segments:
     """`count` segments of `length` steps from episodes of the low buffer drawn uniformly from
-    its `recent` latest (every held one: 0)."""
+    its `recent` latest (every held one: 0), or from the given `episodes` (`[count]` slots; the
+    starts are still drawn from `key`)."""
     k_ep, k_start = jax.random.split(key)
-    episodes = buffers.sample_recent_indices(buf, k_ep, count, recent)
+    if episodes is None:
+        episodes = buffers.sample_recent_indices(buf, k_ep, count, recent)
     return segments_of(k_start, buf, episodes, length)
 
 
@@ -165,11 +172,10 @@ def query(
     k1, k2 = jax.random.split(key)
     n = spec.queries * spec.candidates
     first = sample_segments(k1, buf, n, spec.segment, spec.recent)
-    if spec.same_episode:  # the first's episodes (same goal and maze), other windows of them
-        # the starts from sample_segments' own start key, as the probe runs of 2026-12-24 drew
-        second = segments_of(jax.random.split(k2)[1], buf, first.episode, spec.segment)
-    else:
-        second = sample_segments(k2, buf, n, spec.segment, spec.recent)
+    # with `same_episode` the second side reuses the first's episodes (same goal and maze), at
+    # other windows of them
+    same = first.episode if spec.same_episode else None
+    second = sample_segments(k2, buf, n, spec.segment, spec.recent, episodes=same)
     scores = disagreement(spec, state.params, inputs_fn, first, second)
     chosen = select_queries(scores, spec.queries)
     pick = lambda seg: jax.tree.map(lambda x: x[chosen], seg)

@@ -290,21 +290,30 @@ case "$what" in
   await)
     # `await SECONDS`: wait up to SECONDS for the detached measurement, then bring back its
     # logs so far, and everything it wrote (packed, with its wall time) once it has ended.
-    limit=${1:-540}; t=0; pid=$(cat "$stage/detached_pid")
-    while kill -0 "$pid" 2>/dev/null && [ "$t" -lt "$limit" ]; do sleep 10; t=$((t + 10)); done
+    # While it waits, OUT/partial.tgz is rewritten every AWAIT_PACK_EVERY seconds (default
+    # 60), so a call that its limit cuts short still brings back what was measured (session
+    # 54 looped `await 30` for that).
+    limit=${1:-540}; t=0; pid=$(cat "$stage/detached_pid"); every=${AWAIT_PACK_EVERY:-60}
+    # What it has measured so far (reproduce's, precision's and replay's run folders).
+    pack_partial() {
+      small_files /tmp/reproduce_* /tmp/precision_* /tmp/replay \
+        | tar czf "$out/partial.tgz" --null -T - "$stage" 2>/dev/null
+    }
+    while kill -0 "$pid" 2>/dev/null && [ "$t" -lt "$limit" ]; do
+      sleep 10; t=$((t + 10))
+      [ $((t % every)) -lt 10 ] && pack_partial  # once per AWAIT_PACK_EVERY seconds
+    done
     start=$(cat "$stage/detached_start")
     if kill -0 "$pid" 2>/dev/null; then
       echo "still running after $(($(date -u +%s) - start)) s"
       tail -n 3 "$stage"/*.log
       nvidia-smi --query-gpu=utilization.gpu,memory.used --format=csv
-      # What it has measured so far (reproduce's and precision's run folders), in case the
-      # machine goes back.
-      small_files /tmp/reproduce_* /tmp/precision_* /tmp/replay \
-        | tar czf "$out/partial.tgz" --null -T - "$stage" 2>/dev/null
+      pack_partial
     else
       end=$(cat "$stage/detached_end" 2>/dev/null || date -u +%s)
       echo "ended; wall $((end - start)) s from its start to its end" \
         | tee "$stage/detached_wall.txt"
+      rm -f "$out/partial.tgz"  # detached.tgz holds all of it
       tar czf "$out/detached.tgz" -C "$stage" .
     fi ;;
   pack)

@@ -19,7 +19,7 @@ from experiments.plots import metrics_file, read_metrics
 
 
 def window_means(
-    rows: list[dict], keys: list[str], start: int, end: int
+    rows: list[dict], keys: list[str], start: float, end: float
 ) -> dict[str, dict[str, dict]]:
     """`{variant: {key: {"mean", "count", "seeds": {seed: mean}}}}` over the rows with `start <=
     env_steps <= end` that log the key; the overall mean weighs every (seed, evaluation) alike.
@@ -52,11 +52,13 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--run", nargs="+", required=True, help="run folders (metrics.jsonl[.gz])")
     parser.add_argument("--from", dest="start", type=int, default=0, help="first env step")
-    parser.add_argument("--to", dest="end", type=int, default=2**62, help="last env step")
+    parser.add_argument("--to", dest="end", type=int, help="last env step (default: the end)")
     parser.add_argument("--keys", nargs="+", default=["success"], help="metric names")
     parser.add_argument("--json", help="also write the means here")
     args = parser.parse_args(argv)
-    if args.start > args.end:
+    end = args.end if args.end is not None else math.inf
+    span = f"{args.start:,}-{args.end:,}" if args.end is not None else f"{args.start:,} on"
+    if args.start > end:
         print(f"error: --from {args.start} is after --to {args.end}", file=sys.stderr)
         return 2
     result = {}
@@ -65,10 +67,10 @@ def main(argv: list[str] | None = None) -> int:
         if not rows:
             print(f"error: no metrics in {run}", file=sys.stderr)
             return 2
-        means = window_means(rows, args.keys, args.start, args.end)
+        means = window_means(rows, args.keys, args.start, end)
         result[run] = means
         for variant, by_key in means.items():
-            print(f"{run} [{variant}], env steps {args.start:,}-{args.end:,}:")
+            print(f"{run} [{variant}], env steps {span}:")
             for key in args.keys:
                 if key not in by_key:
                     print(f"  {key}: not logged in the window")

@@ -69,6 +69,8 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         means = window_means(rows, args.keys, args.start, end)
         result[run] = means
+        if not means:
+            print(f"{run}: none of {' '.join(args.keys)} logged in env steps {span}")
         for variant, by_key in means.items():
             print(f"{run} [{variant}], env steps {span}:")
             for key in args.keys:

@@ -103,6 +103,9 @@ class TrainConfig:
     # SAC
     gamma: float = 0.99
     auto_entropy: bool = False
+    # The high level's own setting (None: auto_entropy's). A probe of HAC's drift (RESULTS.md):
+    # with the weight fixed its high actor's entropy climbs to near uniform on push and hollow.
+    high_auto_entropy: bool | None = None
     # Critic targets are clipped to the return range the level's reward implies; a learned reward
     # is only defined up to a shift (Bradley-Terry), so its range can be widened by this factor.
     learned_q_clip_scale: float = 1.0

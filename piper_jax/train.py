@@ -143,6 +143,8 @@ def _level_specs(config: TrainConfig, env: envs_mjx.Env) -> tuple[sac.SACSpec, s
         learned_range if learned else dict(q_min=-env.subgoal_period * horizon_return, q_max=0.0)
     )
     high_actions = make_primitives(env).action_size if config.primitives else env.goal_size
+    if config.high_auto_entropy is not None:
+        common["auto_entropy"] = config.high_auto_entropy
     high = sac.SACSpec(action_size=high_actions, **high_range, **common)
     return low, high
 

@@ -283,6 +283,21 @@ def test_the_hinge_reaches_the_low_level_alone_by_default():
     assert flat.mean_l2 == 0.0 and none is None
 
 
+def test_high_auto_entropy_sets_the_high_level_alone():
+    """`high_auto_entropy` overrides `auto_entropy` for the high level only; None follows it."""
+    from piper_jax import train
+
+    env = envs_mjx.make("maze")
+    low, high = train._level_specs(TrainConfig(variant="hac", high_auto_entropy=True), env)
+    assert high.auto_entropy and not low.auto_entropy
+    low, high = train._level_specs(TrainConfig(variant="hac", auto_entropy=True), env)
+    assert high.auto_entropy and low.auto_entropy
+    low, high = train._level_specs(
+        TrainConfig(variant="hac", auto_entropy=True, high_auto_entropy=False), env
+    )
+    assert low.auto_entropy and not high.auto_entropy
+
+
 def test_config_errors_name_the_field():
     with pytest.raises(ValueError, match="num_envs"):
         TrainConfig(num_envs=0).validate()

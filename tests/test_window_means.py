@@ -51,6 +51,8 @@ def test_main_reads_gzipped_metrics_and_writes_json(tmp_path, capsys):
     assert "success: 0.500 over 3 evaluations (seeds: 0.500 0.500)" in printed
     assert "missing: not logged in the window" in printed
     assert json.loads(out.read_text())[str(run)]["b"]["success"]["mean"] == 0.25
+    assert main(["--run", str(run), "--from", "50", "--keys", "success"]) == 0
+    assert "none of success logged in env steps 50 on" in capsys.readouterr().out
 
 
 def test_main_rejects_an_empty_run_and_a_reversed_window(tmp_path, capsys):

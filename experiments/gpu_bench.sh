@@ -294,6 +294,7 @@ case "$what" in
     # 60), so a call that its limit cuts short still brings back what was measured (session
     # 54 looped `await 30` for that).
     limit=${1:-540}; t=0; pid=$(cat "$stage/detached_pid"); every=${AWAIT_PACK_EVERY:-60}
+    [ "$every" -gt 0 ] 2>/dev/null || every=60  # a bad value would divide by zero below
     # What it has measured so far (reproduce's, precision's and replay's run folders).
     pack_partial() {
       small_files /tmp/reproduce_* /tmp/precision_* /tmp/replay \

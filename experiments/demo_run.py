@@ -17,7 +17,7 @@ from envs_mjx.demos import rollout_demo
 def window_moves(achieved_goals: np.ndarray, k: int) -> np.ndarray:
     """How far the achieved goal `[..., T + 1, goal]` moves in each k-step window, `[..., T // k]`:
     the subgoal distances the scripted controller shows to be coverable in k steps."""
-    waypoints = achieved_goals[..., ::k, :][..., : achieved_goals.shape[-2] // k + 1, :]
+    waypoints = achieved_goals[..., ::k, :]  # steps 0, k, ..., T (T is a multiple of k)
     return np.linalg.norm(np.diff(waypoints, axis=-2), axis=-1)
 
 

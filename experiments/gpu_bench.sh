@@ -293,16 +293,22 @@ case "$what" in
     # While it waits, OUT/partial.tgz is rewritten every AWAIT_PACK_EVERY seconds (default
     # 60), so a call that its limit cuts short still brings back what was measured (session
     # 54 looped `await 30` for that).
-    limit=${1:-540}; t=0; pid=$(cat "$stage/detached_pid"); every=${AWAIT_PACK_EVERY:-60}
-    [ "$every" -gt 0 ] 2>/dev/null || every=60  # a bad value would divide by zero below
-    # What it has measured so far (reproduce's, precision's and replay's run folders).
+    limit=${1:-540}; pid=$(cat "$stage/detached_pid"); every=${AWAIT_PACK_EVERY:-60}
+    [[ $every =~ ^[1-9][0-9]*$ ]] || every=60
+    # What it has measured so far (reproduce's, precision's and replay's run folders), written
+    # aside and moved, so a call cut mid-tar keeps the last whole archive.
     pack_partial() {
       small_files /tmp/reproduce_* /tmp/precision_* /tmp/replay \
-        | tar czf "$out/partial.tgz" --null -T - "$stage" 2>/dev/null
+        | tar czf "$out/partial.tgz.part" --null -T - "$stage" 2>/dev/null
+      mv -f "$out/partial.tgz.part" "$out/partial.tgz"
     }
-    while kill -0 "$pid" 2>/dev/null && [ "$t" -lt "$limit" ]; do
-      sleep 10; t=$((t + 10))
-      [ $((t % every)) -lt 10 ] && pack_partial  # once per AWAIT_PACK_EVERY seconds
+    # By the clock, so the time packing takes counts against SECONDS too.
+    waited_from=$(date -u +%s); packed_at=$waited_from
+    while kill -0 "$pid" 2>/dev/null && [ $(($(date -u +%s) - waited_from)) -lt "$limit" ]; do
+      sleep 10
+      if [ $(($(date -u +%s) - packed_at)) -ge "$every" ]; then
+        pack_partial; packed_at=$(date -u +%s)
+      fi
     done
     start=$(cat "$stage/detached_start")
     if kill -0 "$pid" 2>/dev/null; then

@@ -45,6 +45,8 @@ def parse_sets(items: list[str]) -> tuple[dict[str, Any], dict[str, Any]]:
             value = ast.literal_eval(text)
         except (ValueError, SyntaxError):
             value = text
+        if isinstance(value, str) and value.lower() in ("true", "false"):
+            value = value.lower() == "true"  # the JSON spelling, as config.json writes it
         if key in HPARAM_FIELDS:
             hparams[key] = float(value)
         elif key in CONFIG_FIELDS:

@@ -28,12 +28,14 @@ def window_means(
     values: dict[str, dict[str, dict[int, list[float]]]] = defaultdict(
         lambda: defaultdict(lambda: defaultdict(list))
     )
+    keys = list(dict.fromkeys(keys))  # a key named twice counts once
     for row in rows:
         if not start <= row.get("env_steps", -1) <= end:
             continue
         for key in keys:
             value = row.get(key)
-            if isinstance(value, (int, float)) and math.isfinite(value):
+            number = isinstance(value, (int, float)) and not isinstance(value, bool)
+            if number and math.isfinite(value):
                 values[row.get("variant", "-")][key][row.get("seed", 0)].append(float(value))
     out: dict[str, dict[str, dict]] = {}
     for variant, by_key in values.items():
@@ -73,12 +75,12 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{run}: none of {' '.join(args.keys)} logged in env steps {span}")
         for variant, by_key in means.items():
             print(f"{run} [{variant}], env steps {span}:")
-            for key in args.keys:
+            for key in dict.fromkeys(args.keys):
                 if key not in by_key:
                     print(f"  {key}: not logged in the window")
                     continue
                 m = by_key[key]
-                seeds = " ".join(f"{v:.3f}" for v in m["seeds"].values())
+                seeds = " ".join(f"{seed}: {v:.3f}" for seed, v in m["seeds"].items())
                 print(f"  {key}: {m['mean']:.3f} over {m['count']} evaluations (seeds: {seeds})")
     if args.json:
         with open(args.json, "w") as f:

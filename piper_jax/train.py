@@ -144,7 +144,7 @@ def _level_specs(config: TrainConfig, env: envs_mjx.Env) -> tuple[sac.SACSpec, s
     )
     high_actions = make_primitives(env).action_size if config.primitives else env.goal_size
     if config.high_auto_entropy is not None:
-        common["auto_entropy"] = config.high_auto_entropy
+        common = {**common, "auto_entropy": config.high_auto_entropy}
     high = sac.SACSpec(action_size=high_actions, **high_range, **common)
     return low, high
 

@@ -313,3 +313,15 @@ def test_config_errors_name_the_field():
         default_hparams(lr=3)
     with pytest.raises(ValueError, match="valid"):
         TrainConfig(env_overrides=(("bogus", 1),)).validate()
+    with pytest.raises(ValueError, match="auto_entropy: expected true or false"):
+        TrainConfig(auto_entropy="false").validate()
+    with pytest.raises(ValueError, match="high_auto_entropy: expected true or false"):
+        TrainConfig(high_auto_entropy=1).validate()
+    TrainConfig(high_auto_entropy=None).validate()
+
+
+def test_set_reads_true_and_false_in_either_spelling():
+    from experiments.train_run import parse_sets
+
+    config, _ = parse_sets(["high_auto_entropy=true", "auto_entropy=False", "use_demo=TRUE"])
+    assert config == {"high_auto_entropy": True, "auto_entropy": False, "use_demo": True}

@@ -33,6 +33,12 @@ def test_window_means_weighs_every_evaluation_and_splits_variants_and_seeds():
     assert means["b"] == {"success": {"mean": 0.25, "count": 1, "seeds": {0: 0.25}}}
 
 
+def test_window_means_counts_a_repeated_key_once_and_skips_bools():
+    rows = [{"env_steps": 1, "seed": 0, "success": 1.0, "flag": True}]
+    means = window_means(rows, ["success", "success", "flag"], 0, 1)
+    assert means == {"-": {"success": {"mean": 1.0, "count": 1, "seeds": {0: 1.0}}}}
+
+
 def test_window_means_without_variant_or_rows_in_the_window():
     rows = [{"env_steps": 5, "seed": 2, "success": 1.0}]
     assert window_means(rows, ["success"], 0, 10)["-"]["success"]["seeds"] == {2: 1.0}
@@ -48,7 +54,7 @@ def test_main_reads_gzipped_metrics_and_writes_json(tmp_path, capsys):
     args = ["--run", str(run), "--from", "20", "--to", "30", "--keys", "success", "missing"]
     assert main([*args, "--json", str(out)]) == 0
     printed = capsys.readouterr().out
-    assert "success: 0.500 over 3 evaluations (seeds: 0.500 0.500)" in printed
+    assert "success: 0.500 over 3 evaluations (seeds: 0: 0.500 1: 0.500)" in printed
     assert "missing: not logged in the window" in printed
     assert json.loads(out.read_text())[str(run)]["b"]["success"]["mean"] == 0.25
     assert main(["--run", str(run), "--from", "50", "--keys", "success"]) == 0

@@ -20,6 +20,7 @@ high level's every 320.
 from __future__ import annotations
 
 import dataclasses
+import typing
 from typing import Any
 
 import jax.numpy as jnp
@@ -236,12 +237,12 @@ class TrainConfig:
                 f"variant: {self.variant!r} is not implemented; valid: "
                 f"{', '.join(IMPLEMENTED_VARIANTS)}"
             )
-        for field in dataclasses.fields(self):
+        for name, hint in typing.get_type_hints(TrainConfig).items():
             # `--set flag=1` or a hand-edited config would otherwise pass any truthy value
-            if field.type in ("bool", "bool | None"):
-                value = getattr(self, field.name)
-                if not isinstance(value, bool) and not (value is None and "None" in field.type):
-                    raise ValueError(f"{field.name}: expected true or false, got {value!r}")
+            if hint in (bool, bool | None):
+                value = getattr(self, name)
+                if not isinstance(value, bool) and not (value is None and hint is not bool):
+                    raise ValueError(f"{name}: expected true or false, got {value!r}")
         positive = (
             "num_envs total_env_steps steps_per_chunk updates_per_episode low_batch_size "
             "high_batch_size demo_candidates eval_episodes reward_batch_size "

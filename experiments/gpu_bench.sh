@@ -123,6 +123,12 @@ case "$what" in
       dest=$out/results${REPRODUCE_TAG:+_$REPRODUCE_TAG}; [ "$ntask" -gt 1 ] && dest=${dest}_$task
       python3 -m experiments report /tmp/reproduce_"$tag$task"_* --out "$dest"
     done
+    # A call brings back no file three folders below OUT (session 55 lost the runs' metrics
+    # that way), so a reproduce run outside detach packs its results' small files; detach
+    # packs its whole stage itself.
+    if [ "$out" != "$stage" ]; then
+      (cd "$out" && small_files results* | tar czf "results${REPRODUCE_TAG:+_$REPRODUCE_TAG}.tgz" --null -T -)
+    fi
     ;;
   collapse)
     # The pick-and-place low-level actor collapse (RESULTS.md): HIER at the paper's preset,

@@ -59,6 +59,19 @@ def _check_names(kind: str, names: list[str], valid: tuple[str, ...]) -> None:
             raise UsageError(f"unknown {kind} {name!r}; valid: {', '.join(valid)}")
 
 
+def _check_variants(names: list[str]) -> None:
+    """Each name a known variant, optionally with "@key=value,..." hyper-parameter values."""
+    import piper_jax
+    from piper_jax.config import split_variant
+
+    for name in names:
+        try:
+            base, _ = split_variant(name)
+        except ValueError as err:
+            raise UsageError(str(err)) from None
+        _check_names("variant", [base], piper_jax.VARIANTS)
+
+
 def _cmd_tasks(args) -> int:
     import envs_mjx
 
@@ -79,6 +92,10 @@ def _cmd_variants(args) -> int:
     for name in piper_jax.VARIANTS:
         kind = "two-level" if name in piper_jax.HIERARCHICAL else "single-level"
         print(f"{name:16s} {kind:13s} {VARIANT_NOTES[name]}")
+    print(
+        "NAME@KEY=VALUE,... is NAME with its own hyper-parameters (e.g. "
+        "piper@value_reg_weight=1e-2), vmapped into NAME's program by a sweep"
+    )
     return 0
 
 
@@ -92,10 +109,9 @@ def _cmd_train(args) -> int:
 
 def _check_train_names(args) -> None:
     import envs_mjx
-    import piper_jax
 
     _check_names("task", [args.task or "maze"], envs_mjx.TASKS)
-    _check_names("variant", [args.variant or "piper"], piper_jax.VARIANTS)
+    _check_variants([args.variant or "piper"])
 
 
 def _fill_defaults(args):
@@ -117,11 +133,10 @@ def _cmd_resume(args) -> int:
 
 def _cmd_sweep(args) -> int:
     import envs_mjx
-    import piper_jax
     from experiments import sweep
 
     _check_names("task", args.tasks, envs_mjx.TASKS)
-    _check_names("variant", args.variants, piper_jax.VARIANTS)
+    _check_variants(args.variants)
     if len(set(args.seeds)) != len(args.seeds):
         raise UsageError(f"--seeds has duplicates: {args.seeds}")
     args.preset = args.preset or "quick"
@@ -270,7 +285,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("sweep", help="every task x variant x seed; shared programs run together")
     p.add_argument("--tasks", nargs="+", required=True)
-    p.add_argument("--variants", nargs="+", required=True)
+    p.add_argument(
+        "--variants",
+        nargs="+",
+        required=True,
+        help='variant names; "NAME@KEY=VALUE,..." sets hyper-parameters for that variant alone '
+        "(e.g. piper@value_reg_weight=1e-2), run in the same program as NAME",
+    )
     p.add_argument("--out", required=True)
     _add_run_options(p)
     p.set_defaults(fn=_cmd_sweep, seeds=[0])

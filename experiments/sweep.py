@@ -8,6 +8,7 @@ import os
 
 from experiments import train_run
 from experiments.errors import UsageError
+from piper_jax.config import split_variant
 
 # Variants whose static configuration is identical: one program, vmapped over their hparams.
 PROGRAM_GROUPS: tuple[tuple[str, ...], ...] = (
@@ -20,7 +21,8 @@ def group_variants(variants: list[str]) -> list[list[str]]:
     groups: list[list[str]] = []
     placed: dict[str, int] = {}
     for v in variants:
-        family = next((g for g in PROGRAM_GROUPS if v in g), (v,))
+        base = split_variant(v)[0]  # "piper@value_reg_weight=0.01" runs in PIPER's program
+        family = next((g for g in PROGRAM_GROUPS if base in g), (base,))
         key = family[0]
         if key in placed:
             groups[placed[key]].append(v)

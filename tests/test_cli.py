@@ -335,6 +335,9 @@ def test_eval_and_plot(full_run, tmp_path):
         (["train", "--set", "nope=1", "--out", "X"], "unknown key"),
         (["train", "--set", "hidden", "--out", "X"], "key=value"),
         (["sweep", "--tasks", "maze", "--variants", "nope", "--out", "X"], "unknown variant"),
+        (["sweep", "--tasks", "maze", "--variants", "nope@bc_weight=1", "--out", "X"], "unknown"),
+        (["sweep", "--tasks", "maze", "--variants", "flat@nope=1", "--out", "X"], "not a hyper"),
+        (["train", "--variant", "flat@bc_weight=x", "--out", "X"], "not a number"),
         (["eval", "--run", "does-not-exist"], "not a run directory"),
     ],
 )
@@ -387,13 +390,32 @@ def test_sweep_writes_a_folder_per_variant_and_plots(tmp_path):
     """The toy's own program (full_run's, read from the cache): the sweep's folders and plot."""
     from experiments.sweep import group_variants
 
-    assert group_variants(["hier", "piper", "flat", "piper_no_v"]) == [
+    assert group_variants(["hier", "piper", "flat", "piper_no_v", "piper@value_reg_weight=1"]) == [
         ["hier"],
-        ["piper", "piper_no_v"],
+        ["piper", "piper_no_v", "piper@value_reg_weight=1"],
         ["flat"],
     ]
     out = _sweep(tmp_path, "flat")
     assert {r["seed"] for r in rows(os.path.join(out, "maze", "flat"))} == {0, 1}
+
+
+def test_a_variant_with_its_own_hparams_shares_its_base_program(tmp_path):
+    """flat and flat@relabel_prob=0.5 on one seed each: one program of two members (the toy's
+    shapes, so its cached program), each member with its own value."""
+    out = str(tmp_path / "sweep")
+    toy = [a for a in TOY if a not in ("--task", "maze", "--variant", "flat")]
+    toy[toy.index("--seeds") + 1 : toy.index("--seeds") + 3] = ["0"]
+    spec = "flat@relabel_prob=0.5"
+    res = cli("sweep", "--tasks", "maze", "--variants", "flat", spec, *toy, "--out", out)
+    assert res.returncode == 0, res.stderr
+    (folder,) = os.listdir(os.path.join(out, "maze"))
+    assert folder == f"flat+{spec}"
+    record = json.loads(Path(out, "maze", folder, "config.json").read_text())
+    assert record["config"]["variant"] == "flat"
+    assert record["members"] == [["flat", 0], [spec, 0]]
+    assert record["variant_hparams"]["flat"]["relabel_prob"] == pytest.approx(0.8)
+    assert record["variant_hparams"][spec]["relabel_prob"] == pytest.approx(0.5)
+    assert {r["variant"] for r in rows(os.path.join(out, "maze", folder))} == {"flat", spec}
 
 
 @pytest.mark.slow  # a second program's cold compile (about a minute on 2 cores)

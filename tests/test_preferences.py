@@ -149,6 +149,30 @@ def test_every_pair_gets_a_hindsight_goal_by_default():
     assert float(hp.pref_relabel_prob) == pytest.approx(0.8)
 
 
+def test_a_variant_name_can_carry_its_own_hparams():
+    """ "piper@value_reg_weight=1e-2" is PIPER's program with alpha 1e-2, over --set's value."""
+    from piper_jax.config import split_variant
+
+    assert split_variant("piper") == ("piper", {})
+    assert split_variant("hier@high_action_l2=1,bc_weight=0") == (
+        "hier",
+        {"high_action_l2": 1.0, "bc_weight": 0.0},
+    )
+    hp = pj.default_hparams("push", "piper@value_reg_weight=1e-2", value_reg_weight=5.0)
+    assert float(hp.value_reg_weight) == pytest.approx(1e-2)
+    # the base variant's own values still apply under a spec of another field
+    assert float(pj.default_hparams("push", "piper_no_v@bc_weight=0").value_reg_weight) == 0.0
+    assert pj.task_config("push", "piper@value_reg_weight=1e-2").variant == "piper"
+    for bad, needle in [
+        ("piper@", "key=value"),
+        ("piper@nope=1", "not a hyper-parameter"),
+        ("piper@hidden=1", "not a hyper-parameter"),
+        ("piper@value_reg_weight=big", "not a number"),
+    ]:
+        with pytest.raises(ValueError, match=needle):
+            split_variant(bad)
+
+
 def test_hindsight_goal_at_probability_one_is_always_achieved():
     """With probability 1 every pair's goal is one of its two trajectories' achieved goals."""
     pairs, length = 64, 5

@@ -277,7 +277,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("train", help="train all seeds of a task/variant in one process")
     p.add_argument("--task", default=None)
-    p.add_argument("--variant", default=None)
+    p.add_argument(
+        "--variant",
+        default=None,
+        help='a variant name (piper-jax variants), or "NAME@KEY=VALUE,..." with its own '
+        "hyper-parameters (e.g. piper@value_reg_weight=1e-2)",
+    )
     p.add_argument("--out", default=None)
     p.add_argument("--resume", default=None, metavar="DIR", help="continue the run in DIR")
     _add_run_options(p)

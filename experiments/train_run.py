@@ -29,8 +29,8 @@ from experiments import distributed, plots, run_dir
 from experiments.errors import UsageError
 from experiments.run_dir import Checkpoints
 from piper_jax import sharding
+from piper_jax.config import HPARAM_FIELDS
 
-HPARAM_FIELDS = tuple(f.name for f in dataclasses.fields(pj.HParams))
 CONFIG_FIELDS = tuple(f.name for f in dataclasses.fields(pj.TrainConfig))
 
 

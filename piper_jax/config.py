@@ -49,39 +49,6 @@ VARIANT_NOTES: dict[str, str] = {
 }
 IMPLEMENTED_VARIANTS = tuple(VARIANT_NOTES)
 
-# A variant name may carry hyper-parameter values after "@": "piper@value_reg_weight=0.01" is
-# PIPER with alpha 0.01 (several comma-joined: "hier@high_action_l2=1,bc_weight=0"). They are
-# HParams, so a sweep vmaps such variants into the program of their base variant, one curve each.
-VARIANT_SPEC_SEP = "@"
-
-
-def split_variant(name: str) -> tuple[str, dict[str, float]]:
-    """`name`'s base variant and the hyper-parameter values it sets, e.g.
-    "piper@value_reg_weight=1e-2" -> ("piper", {"value_reg_weight": 0.01}).
-
-    Raises ValueError for a malformed setting, an unknown key or a value that is not a number.
-    """
-    base, sep, spec = name.partition(VARIANT_SPEC_SEP)
-    if not sep:
-        return name, {}
-    fields = {f.name for f in dataclasses.fields(HParams)}
-    values: dict[str, float] = {}
-    for item in spec.split(","):
-        key, eq, text = item.partition("=")
-        if not eq or not key:
-            raise ValueError(f"variant {name!r}: expected key=value after '@', got {item!r}")
-        if key not in fields:
-            raise ValueError(
-                f"variant {name!r}: {key!r} is not a hyper-parameter; valid: "
-                f"{', '.join(sorted(fields))} (TrainConfig fields change the program: use --set)"
-            )
-        try:
-            values[key] = float(text)
-        except ValueError:
-            raise ValueError(f"variant {name!r}: {key}={text!r} is not a number") from None
-    return base, values
-
-
 # Per-task numbers from the paper (Section 5.1) and the released code (facts file).
 TASK_PRESETS: dict[str, dict[str, Any]] = {
     "maze": {"total_env_steps": 675_000, "value_reg_weight": 1e-5, "use_demo": False},
@@ -381,6 +348,41 @@ VARIANT_HPARAMS: dict[str, dict[str, float]] = {
     "sac_dense": {"relabel_prob": 0.0},  # a dense reward needs no hindsight relabelling
     "pebble_dense": {"relabel_prob": 0.0},  # the teacher judged the goals as attempted
 }
+
+
+HPARAM_FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(HParams))
+
+# A variant name may carry hyper-parameter values after "@": "piper@value_reg_weight=0.01" is
+# PIPER with alpha 0.01 (several comma-joined: "hier@high_action_l2=1,bc_weight=0"). They are
+# HParams, so a sweep vmaps such variants into the program of their base variant, one curve each.
+VARIANT_SPEC_SEP = "@"
+
+
+def split_variant(name: str) -> tuple[str, dict[str, float]]:
+    """`name`'s base variant and the hyper-parameter values it sets, e.g.
+    "piper@value_reg_weight=1e-2" -> ("piper", {"value_reg_weight": 0.01}).
+
+    Raises ValueError for a malformed setting, an unknown key or a value that is not a number.
+    """
+    base, sep, spec = name.partition(VARIANT_SPEC_SEP)
+    if not sep:
+        return name, {}
+    values: dict[str, float] = {}
+    for item in spec.split(","):
+        key, eq, text = item.partition("=")
+        if not eq or not key:
+            raise ValueError(f"variant {name!r}: expected key=value after '@', got {item!r}")
+        if key not in HPARAM_FIELDS:
+            raise ValueError(
+                f"variant {name!r}: {key!r} is not a hyper-parameter; valid: "
+                f"{', '.join(sorted(HPARAM_FIELDS))} "
+                "(TrainConfig fields change the program: use --set)"
+            )
+        try:
+            values[key] = float(text)
+        except ValueError:
+            raise ValueError(f"variant {name!r}: {key}={text!r} is not a number") from None
+    return base, values
 
 
 # The reward model's learning rate by its width. The paper gives none and the release reuses the

@@ -134,6 +134,41 @@ def test_mean_l2_adds_its_known_penalty_and_pulls_saturated_means_back():
     assert np.all(np.abs(bias_grad["on"]) > 100 * np.abs(bias_grad["off"]))
 
 
+def test_action_l2_adds_its_known_penalty_on_the_sampled_action():
+    """`action_l2` (the release's high-level penalty) adds w * mean(sum(a^2)) over the batch's
+    reparameterised actions, inside the SAC term (so scaled by its weight beside a demo), and
+    its gradient pulls the actions towards the box's centre (0)."""
+    state = sac.init(SPEC, jax.random.PRNGKey(1), jnp.float32(0.05))
+    batch, demo = _batch(jax.random.PRNGKey(2)), _batch(jax.random.PRNGKey(4), n=4)
+    key, alpha = jax.random.PRNGKey(3), jnp.float32(0.05)
+    sac_weight = jnp.float32(0.25)
+
+    def loss(w, demo_batch, actor=state.actor):
+        args = (state, batch, alpha, key, jnp.float32(w), demo_batch)
+        return sac.actor_loss(SPEC, actor, *args, jnp.float32(0.5), sac_weight)[0]
+
+    x = sac.preprocess(SPEC, state.normalizer, batch.obs, batch.goal)
+    action = sac.policy_sample(SPEC, state.actor, state.critic, x, key)[2]
+    squared = np.mean(np.sum(np.asarray(action) ** 2, axis=-1))
+    np.testing.assert_allclose(loss(2.0, None) - loss(0.0, None), 2.0 * squared, rtol=1e-4)
+    np.testing.assert_allclose(
+        loss(2.0, demo) - loss(0.0, demo), float(sac_weight) * 2.0 * squared, rtol=1e-4
+    )
+    # With the means pushed to one side (about 3, each row's spread by the tiny net's weights)
+    # and the noise made small, every action is positive, and the penalty's gradient lowers
+    # every mean.
+    pushed = _saturated_actor(state, 3.0)
+    out = _output_layer(pushed.actor)
+    out["bias"] = out["bias"].at[SPEC.action_size :].set(-5.0)
+    grads = {
+        w: np.asarray(
+            _output_layer(jax.grad(lambda p, w=w: loss(w, None, p))(pushed.actor))["bias"]
+        )[: SPEC.action_size]
+        for w in (0.0, 100.0)
+    }
+    assert np.all(grads[100.0] - grads[0.0] > 0)
+
+
 def test_mean_l2_bound_pulls_only_beyond_the_bound():
     spec = sac.SACSpec(**{**SPEC.__dict__, "mean_l2": 1e-2, "mean_l2_bound": 5.0})
     means = jnp.array([[0.5, -4.9, 3.0, 0.0], [7.0, -9.0, 1.0, 2.0]])

@@ -90,11 +90,16 @@ def _output_layer(actor_tree: dict) -> dict:
     return layers[max(layers, key=lambda n: int(n.split("_")[-1]))]
 
 
-def _saturated_actor(state: sac.SACState, bias: float) -> sac.SACState:
-    """`state` with every pre-tanh mean pushed to about `bias` (the output layer's mean bias)."""
+def _saturated_actor(
+    state: sac.SACState, bias: float, log_std_bias: float | None = None
+) -> sac.SACState:
+    """`state` with every pre-tanh mean pushed to about `bias` (the output layer's mean bias),
+    and its log-stds to about `log_std_bias` where given."""
     params = jax.tree_util.tree_map(lambda x: x, state.actor)  # a copy to edit
     out = _output_layer(params)
     out["bias"] = out["bias"].at[: SPEC.action_size].set(bias)
+    if log_std_bias is not None:
+        out["bias"] = out["bias"].at[SPEC.action_size :].set(log_std_bias)
     return state.replace(actor=params)
 
 
@@ -157,9 +162,7 @@ def test_action_l2_adds_its_known_penalty_on_the_sampled_action():
     # With the means pushed to one side (about 3, each row's spread by the tiny net's weights)
     # and the noise made small, every action is positive, and the penalty's gradient lowers
     # every mean.
-    pushed = _saturated_actor(state, 3.0)
-    out = _output_layer(pushed.actor)
-    out["bias"] = out["bias"].at[SPEC.action_size :].set(-5.0)
+    pushed = _saturated_actor(state, 3.0, log_std_bias=-5.0)
     grads = {
         w: np.asarray(
             _output_layer(jax.grad(lambda p, w=w: loss(w, None, p))(pushed.actor))["bias"]

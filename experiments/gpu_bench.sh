@@ -111,6 +111,9 @@ case "$what" in
       for g in $(task_groups "$task"); do
         share=$(python3 -c "print(round(${REPRODUCE_MEM:-0.9} * len('$g'.split(',')) / $nvar, 3))")
         run=reproduce_${tag}${task}_${g//,/_}
+        # A variant spec's @ and = (piper@value_reg_weight=1e-3) are names the device tool does
+        # not bring back (session 58 lost the alpha program's log that way).
+        run=${run//[!A-Za-z0-9._-]/-}
         # A reproduce never resumes: a folder left by an earlier run on a warm machine would be
         # reported instead of trained (session 40).
         rm -rf "/tmp/$run"

@@ -9,7 +9,11 @@ the runs' metrics and configs; the settings columns say where a run's differ fro
 today's defaults shows it. An entry's optional `until` (env steps) reads a run that went past
 the budget as it was there: its table row and curve stop at that step. Each method keeps its
 colour in every task's figure. The table ends with what the protocol (every task and method, 5
-seeds, the paper's budget, today's defaults) still lacks per task.
+seeds, the paper's budget, today's defaults) still lacks per task. The paper's own figures are
+drawn from the same runs under `paper/`, a panel per task: the success-rate comparison, the
+hindsight-relabelling, target-network and dense-reward ablations, and the alpha ablation from
+the manifest's optional "alpha" entries (task -> list of {label, variant, run, date}, a curve
+per label).
 
     piper-jax figures                     # experiments/results/figures.json, written beside it
     piper-jax figures --manifest M.json --out DIR
@@ -40,6 +44,7 @@ class Entry:
     run: str  # the run folder, resolved against the manifest's folder
     date: str
     until: int | None = None  # read the run to this many env steps only (None: to its end)
+    label: str | None = None  # the curve's name where it is not the variant (the alpha figure)
 
 
 def _until(item: dict, run: str, where: str) -> int | None:
@@ -56,45 +61,85 @@ def _until(item: dict, run: str, where: str) -> int | None:
     return until
 
 
-def load_manifest(path: str) -> list[Entry]:
-    """The manifest's entries in its order; a missing run, a variant the run does not hold, a
-    method named twice for one task, a bad `until` or one folder read to two different steps is
-    a UsageError."""
+def _read_manifest(path: str) -> dict:
+    """The manifest's JSON, checked to hold a "tasks" object."""
     if not os.path.isfile(path):
         raise UsageError(f"{path!r}: no such manifest")
     with open(path) as f:
         try:
-            tasks = json.load(f)
+            manifest = json.load(f)
         except json.JSONDecodeError as err:
             raise UsageError(f"{path!r}: not JSON ({err})") from None
-    if not isinstance(tasks, dict) or not isinstance(tasks.get("tasks"), dict):
+    if not isinstance(manifest, dict) or not isinstance(manifest.get("tasks"), dict):
         raise UsageError(f'{path!r}: no "tasks" object (task -> list of entries)')
+    return manifest
+
+
+def _entry(path: str, task: str, item: object, keys: tuple[str, ...]) -> Entry:
+    """One manifest item of `task` as an Entry, checked: it has `keys`, its run folder holds
+    a run of `task` with rows of its variant, and its `until` is good."""
+    if not isinstance(item, dict) or set(keys) - set(item):
+        raise UsageError(f"{path!r}: {task} entry {item!r} is not {{{', '.join(keys)}}}")
     root = os.path.dirname(os.path.abspath(path))
+    variant, run = item["variant"], os.path.join(root, item["run"])
+    where = f"{path!r}: {task}/{variant}: {run!r}"
+    if plots.metrics_file(run) is None:
+        raise UsageError(f"{where} is no run folder (no metrics.jsonl)")
+    if not os.path.isfile(os.path.join(run, "config.json")):
+        raise UsageError(f"{where} is no run folder (no config.json)")
+    ran = report.read_record(run)["config"]["task"]
+    if ran != task:
+        raise UsageError(f"{where} is a run of {ran!r}, not {task!r}")
+    if variant not in plots.drawn_variants(run):
+        raise UsageError(f"{where} holds no {variant!r} rows")
+    label = item.get("label")
+    if label is not None and not (isinstance(label, str) and label):
+        raise UsageError(f"{where}: label {label!r} is not a name")
+    return Entry(task, variant, run, item["date"], _until(item, run, where), label)
+
+
+def _items(items: object) -> list:
+    return items if isinstance(items, list) else [items]
+
+
+def load_manifest(path: str) -> list[Entry]:
+    """The manifest's entries in its order; a missing run, a variant the run does not hold, a
+    method named twice for one task, a bad `until` or one folder read to two different steps is
+    a UsageError."""
     entries, read_to = [], {}
-    for task, items in tasks["tasks"].items():
+    for task, items in _read_manifest(path)["tasks"].items():
         seen = set()
-        for item in items if isinstance(items, list) else [items]:
-            if not isinstance(item, dict) or {"variant", "run", "date"} - set(item):
-                raise UsageError(f"{path!r}: {task} entry {item!r} is not {{variant, run, date}}")
-            variant, run = item["variant"], os.path.join(root, item["run"])
-            where = f"{path!r}: {task}/{variant}: {run!r}"
-            if variant in seen:
-                raise UsageError(f"{path!r}: {task} names {variant!r} twice")
-            seen.add(variant)
-            if plots.metrics_file(run) is None:
-                raise UsageError(f"{where} is no run folder (no metrics.jsonl)")
-            if not os.path.isfile(os.path.join(run, "config.json")):
-                raise UsageError(f"{where} is no run folder (no config.json)")
-            ran = report.read_record(run)["config"]["task"]
-            if ran != task:
-                raise UsageError(f"{where} is a run of {ran!r}, not {task!r}")
-            if variant not in plots.drawn_variants(run):
-                raise UsageError(f"{where} holds no {variant!r} rows")
-            until = _until(item, run, where)
+        for item in _items(items):
+            entry = _entry(path, task, item, ("variant", "run", "date"))
+            if entry.variant in seen:
+                raise UsageError(f"{path!r}: {task} names {entry.variant!r} twice")
+            seen.add(entry.variant)
             # a figure draws a folder's kept variants to one step
-            if read_to.setdefault(run, until) != until:
-                raise UsageError(f"{where} is read to two different steps (until)")
-            entries.append(Entry(task, variant, run, item["date"], until))
+            if read_to.setdefault(entry.run, entry.until) != entry.until:
+                raise UsageError(
+                    f"{path!r}: {task}/{entry.variant}: {entry.run!r} is read to two "
+                    "different steps (until)"
+                )
+            entries.append(entry)
+    return entries
+
+
+def load_alpha(path: str) -> list[Entry]:
+    """The manifest's optional "alpha" entries (task -> list of {label, variant, run, date}):
+    the runs of the paper's alpha ablation, one curve per label; a label named twice for one
+    task is a UsageError, as is any entry `load_manifest` would refuse."""
+    alpha = _read_manifest(path).get("alpha", {})
+    if not isinstance(alpha, dict):
+        raise UsageError(f'{path!r}: "alpha" is not an object (task -> list of entries)')
+    entries = []
+    for task, items in alpha.items():
+        seen = set()
+        for item in _items(items):
+            entry = _entry(path, task, item, ("label", "variant", "run", "date"))
+            if entry.label in seen:
+                raise UsageError(f"{path!r}: alpha/{task} names {entry.label!r} twice")
+            seen.add(entry.label)
+            entries.append(entry)
     return entries
 
 
@@ -355,10 +400,86 @@ def write_figures(entries: list[Entry], out: str) -> list[str]:
     return written
 
 
+# The paper's figures of success curves (its Section 5), one panel per task: the file name
+# under `paper/`, the title, and the methods drawn (the alpha ablation's runs are the
+# manifest's "alpha" entries).
+PAPER_FIGURES = (
+    (
+        "success_rate_comparison",
+        "Success rate comparison",
+        ("piper", "piper_no_v", "rflat", "hier", "hac", "dac", "flat", "raps"),
+    ),
+    ("ablation_no_hr", "Hindsight relabelling ablation", ("piper", "piper_no_hr")),
+    ("ablation_target", "Target networks ablation", ("piper", "piper_no_target")),
+    ("ablation_dense_reward", "Dense rewards ablation", ("piper", "sac_dense", "pebble_dense")),
+)
+ALPHA_FIGURE = ("ablation_alpha", "Primitive regularisation weight (alpha) ablation")
+TASK_TITLES = {
+    "maze": "Maze navigation",
+    "pick_place": "Pick and place",
+    "push": "Push",
+    "hollow": "Hollow",
+    "kitchen": "Kitchen",
+}
+
+
+def _tasks_in_order(entries: list[Entry]) -> list[str]:
+    """The entries' tasks, the paper's five in its order first."""
+    tasks = dict.fromkeys(e.task for e in entries)
+    return [t for t in TASK_TITLES if t in tasks] + [t for t in tasks if t not in TASK_TITLES]
+
+
+def _rows(entry: Entry) -> list[dict]:
+    """The metrics rows of the entry's variant, to its `until`, named as its curve (its label,
+    else its variant)."""
+    until = entry.until if entry.until is not None else float("inf")
+    return [
+        {**r, "variant": entry.label or entry.variant}
+        for r in plots.read_metrics(entry.run)
+        if r["variant"] == entry.variant and r["env_steps"] <= until
+    ]
+
+
+def figure_panels(
+    entries: list[Entry], variants: tuple[str, ...] | None = None
+) -> list[tuple[str, list[dict]]]:
+    """(task, rows) per task of `entries`, the paper's order: the rows of its entries of
+    `variants` (all where None), each read to its `until`, one curve per entry; a task with
+    fewer than two such curves compares nothing and is left out."""
+    panels = []
+    for task in _tasks_in_order(entries):
+        mine = [
+            e for e in entries if e.task == task and (variants is None or e.variant in variants)
+        ]
+        if len(mine) >= 2:
+            panels.append((task, [r for e in mine for r in _rows(e)]))
+    return panels
+
+
+def write_paper_figures(entries: list[Entry], alpha: list[Entry], out: str) -> list[str]:
+    """`out/paper/<name>.png` for each of `PAPER_FIGURES` and for the alpha ablation, where a
+    task has two of its curves or more: the paths written (none without matplotlib)."""
+    palette = colours()  # each method's colour, as in methods.png; the alpha labels cycle
+    figures = [
+        (name, title, figure_panels(entries, only), palette) for name, title, only in PAPER_FIGURES
+    ]
+    figures.append((*ALPHA_FIGURE, figure_panels(alpha), None))
+    written = []
+    for name, title, panels, curve_colours in figures:
+        if not panels:
+            continue
+        path = os.path.join(out, "paper", f"{name}.png")
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        titled = [(TASK_TITLES.get(task, task), rows) for task, rows in panels]
+        if plots.panels_plot(titled, path, title, colours=curve_colours):
+            written.append(path)
+    return written
+
+
 def run(manifest: str, out: str | None) -> int:
-    """Writes the figures and `methods.md` / `methods.json` into `out` (the manifest's folder
-    by default) and prints the table."""
-    entries = load_manifest(manifest)
+    """Writes the figures (`<task>/methods.png`, `paper/<figure>.png`) and `methods.md` /
+    `methods.json` into `out` (the manifest's folder by default) and prints the table."""
+    entries, alpha = load_manifest(manifest), load_alpha(manifest)
     out = out or os.path.dirname(os.path.abspath(manifest))
     rows = table_rows(entries)
     text = markdown(rows, out)
@@ -368,7 +489,7 @@ def run(manifest: str, out: str | None) -> int:
     with open(os.path.join(out, "methods.json"), "w") as f:
         rel = [{**r, "run": os.path.relpath(r["run"], out)} for r in rows]
         json.dump(rel, f, indent=1)
-    written = write_figures(entries, out)
+    written = write_figures(entries, out) + write_paper_figures(entries, alpha, out)
     print(text, end="")
     print(f"wrote {os.path.join(out, 'methods.md')} and {len(written)} figure(s) under {out}")
     return 0

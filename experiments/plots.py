@@ -199,7 +199,6 @@ def success_plot(
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
-        import matplotlib.ticker
     except ImportError:
         print("matplotlib is not installed (pip install 'piper-jax[plot]'): no plot written")
         return False
@@ -211,12 +210,31 @@ def success_plot(
     drawn = sorted(curves(plotted_rows(run_dirs, labels, only, until)).items())
     many = len(drawn) > 5  # a legend that would cover the curves goes beside them
     fig, ax = plt.subplots(figsize=(7.5 if many else 5.5, 3.5))
+    _draw_curves(ax, drawn, colours)
+    if title:
+        ax.set_title(title)
+    if many:
+        ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize="small")
+    else:
+        ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return True
+
+
+def _draw_curves(ax, drawn: list[tuple], colours: dict[str, str] | None) -> None:
+    """Each (name, (steps, mean, std)) of `drawn` as a line and a shaded band on `ax`, in the
+    colour `colours` gives its name (else the cycle's, dashed past its end)."""
+    import matplotlib.pyplot as plt
+    import matplotlib.ticker
+
     cycle = len(plt.rcParams["axes.prop_cycle"])
-    for i, (variant, (steps, mean, std)) in enumerate(drawn):
-        style = {"color": colours[variant]} if colours and variant in colours else {}
+    for i, (name, (steps, mean, std)) in enumerate(drawn):
+        style = {"color": colours[name]} if colours and name in colours else {}
         if not style and i >= cycle:  # past the cycle's colours a curve is dashed, not a repeat
             style["linestyle"] = "--"
-        (line,) = ax.plot(steps, mean, label=variant, **style)
+        (line,) = ax.plot(steps, mean, label=name, **style)
         ax.fill_between(
             steps,
             np.clip(mean - std, 0, 1),
@@ -224,16 +242,55 @@ def success_plot(
             alpha=0.25,
             color=line.get_color(),
         )
-    ax.set(xlabel="environment steps (per seed)", ylabel="success rate", ylim=(-0.02, 1.02))
+    ax.set(xlabel="environment steps (per seed)", ylim=(-0.02, 1.02))
+    ax.set_ylabel("success rate")
     ax.xaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(_steps_label))
-    if title:
-        ax.set_title(title)
-    if many:
-        ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize="small")
-    else:
-        ax.legend()
     ax.grid(alpha=0.3)
-    fig.tight_layout()
+
+
+def panels_plot(
+    panels: list[tuple[str, list[dict]]],
+    path: str,
+    title: str,
+    colours: dict[str, str] | None = None,
+) -> bool:
+    """One figure of side-by-side panels, as the paper lays out its figures (a task each):
+    every (panel title, rows) of `panels` drawn as `curves(rows)`, one legend below them for
+    every curve named, in `colours` where it names a curve; False if matplotlib is missing."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        print("matplotlib is not installed (pip install 'piper-jax[plot]'): no plot written")
+        return False
+    if colours is None:  # one colour per name in every panel, in first-drawn order
+        names = dict.fromkeys(name for _, rows in panels for name in sorted(curves(rows)))
+        cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+        colours = {name: cycle[i % len(cycle)] for i, name in enumerate(names)}
+    width = max(3.2 * len(panels), 6.4)  # room for the title and legend over one panel
+    fig, axes = plt.subplots(1, len(panels), figsize=(width, 3.2), sharey=True, squeeze=False)
+    handles: dict[str, object] = {}
+    for ax, (panel, rows) in zip(axes[0], panels, strict=True):
+        _draw_curves(ax, sorted(curves(rows).items()), colours)
+        ax.set_title(panel)
+        if ax is not axes[0][0]:
+            ax.set_ylabel("")
+        for handle, name in zip(*ax.get_legend_handles_labels(), strict=True):
+            handles.setdefault(name, handle)
+    fig.suptitle(title)
+    ncol = max(1, min(len(handles), 8, int(width // 1.6)))  # about 1.6 inches a legend entry
+    fig.legend(
+        list(handles.values()),
+        list(handles),
+        loc="lower center",
+        ncol=ncol,
+        fontsize="small",
+        frameon=False,
+    )
+    legend_rows = -(-len(handles) // ncol)
+    fig.tight_layout(rect=(0, 0.02 + 0.07 * legend_rows, 1, 1))
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return True

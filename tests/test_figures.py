@@ -168,6 +168,9 @@ def test_the_committed_manifest_names_runs_that_exist():
     for entry in entries:
         with open(os.path.join(entry.run, "config.json")) as f:
             assert json.load(f)["config"]["task"] == entry.task
+    # the alpha ablation's runs: PIPER at weights a variant spec names (piper@value_reg_weight=)
+    alpha = figures.load_alpha(os.path.join(root, figures.DEFAULT_MANIFEST))
+    assert alpha and {e.variant.split("@")[0] for e in alpha} == {"piper"}
 
 
 def test_figures_command_reports_a_missing_manifest_in_one_line(tmp_path, capsys):
@@ -248,3 +251,77 @@ def test_figures_refuses_one_folder_read_at_two_steps(tmp_path):
     ]
     with pytest.raises(UsageError, match="read to two different steps"):
         figures.load_manifest(_manifest(tmp_path, {"push": entries}))
+
+
+def test_paper_figures_draw_their_methods_a_panel_per_task_in_the_papers_order(tmp_path):
+    """Each of the paper's figures keeps its own methods, one panel per task in the paper's
+    order whatever the manifest's; a task with one of its curves, or a figure with no such
+    task, compares nothing and is left out."""
+    _fake_run(str(tmp_path / "p"), "push", {"piper": [1.0], "piper_no_hr": [0.5], "hier": [0.0]})
+    _fake_run(str(tmp_path / "m"), "maze", {"piper": [0.25], "flat": [0.75]})
+    tasks = {
+        "push": [{"variant": v, "run": "p", "date": "d"} for v in ("piper", "piper_no_hr", "hier")],
+        "maze": [{"variant": v, "run": "m", "date": "d"} for v in ("piper", "flat")],
+    }
+    path = _manifest(tmp_path, tasks)
+    entries = figures.load_manifest(path)
+    comparison = figures.figure_panels(entries, figures.PAPER_FIGURES[0][2])
+    assert [task for task, _ in comparison] == ["maze", "push"]
+    assert [sorted({r["variant"] for r in rows}) for _, rows in comparison] == [
+        ["flat", "piper"],
+        ["hier", "piper"],
+    ]
+    no_hr = figures.figure_panels(entries, ("piper", "piper_no_hr"))
+    assert [task for task, _ in no_hr] == ["push"]  # the maze has PIPER alone
+    assert figures.figure_panels(entries, ("piper", "sac_dense", "pebble_dense")) == []
+    assert figures.run(path, str(tmp_path / "out")) == 0
+    drawn = sorted(os.listdir(tmp_path / "out" / "paper"))
+    assert drawn == ["ablation_no_hr.png", "success_rate_comparison.png"]
+
+
+def _alpha_manifest(root, alpha):
+    path = os.path.join(root, "figures.json")
+    tasks = {"maze": [{"variant": "piper", "run": "m", "date": "d"}]}
+    with open(path, "w") as f:
+        json.dump({"tasks": tasks, "alpha": alpha}, f)
+    return path
+
+
+def test_the_alpha_ablation_draws_a_curve_per_label(tmp_path):
+    """The manifest's "alpha" entries: one folder's vmapped weights and another folder's
+    default, each curve named by its label and read to its `until`."""
+    weights = {"piper@value_reg_weight=1e-3": [0.5], "piper@value_reg_weight=1e-1": [0.0]}
+    _fake_run(str(tmp_path / "w"), "maze", weights)
+    _fake_run(str(tmp_path / "m"), "maze", {"piper": [1.0]})
+    alpha = {
+        "maze": [
+            {"label": "1e-5", "variant": "piper", "run": "m", "date": "d", "until": 1000},
+            {"label": "1e-3", "variant": "piper@value_reg_weight=1e-3", "run": "w", "date": "d"},
+            {"label": "1e-1", "variant": "piper@value_reg_weight=1e-1", "run": "w", "date": "d"},
+        ]
+    }
+    path = _alpha_manifest(tmp_path, alpha)
+    ((task, rows),) = figures.figure_panels(figures.load_alpha(path))
+    assert task == "maze"
+    curves = plots.curves(rows)
+    assert sorted(curves) == ["1e-1", "1e-3", "1e-5"]
+    assert list(curves["1e-5"][0]) == [1000]  # read to its until: the 1.0 at 2,000 is left out
+    assert list(curves["1e-3"][1]) == [0.0, 0.5]
+    figures.run(path, str(tmp_path / "out"))
+    assert (tmp_path / "out" / "paper" / "ablation_alpha.png").exists()
+
+
+@pytest.mark.parametrize(
+    "alpha, match",
+    [
+        ({"maze": [{"label": "a", "variant": "piper", "run": "m", "date": "d"}] * 2}, "'a' twice"),
+        ({"maze": [{"variant": "piper", "run": "m", "date": "d"}]}, "is not {label, variant"),
+        ({"maze": [{"label": "", "variant": "piper", "run": "m", "date": "d"}]}, "is not a name"),
+        ({"maze": [{"label": "a", "variant": "hier", "run": "m", "date": "d"}]}, "no 'hier' rows"),
+        ([], '"alpha" is not an object'),
+    ],
+)
+def test_figures_refuses_bad_alpha_entries(tmp_path, alpha, match):
+    _fake_run(str(tmp_path / "m"), "maze", {"piper": [1.0]})
+    with pytest.raises(UsageError, match=match):
+        figures.load_alpha(_alpha_manifest(tmp_path, alpha))

@@ -92,7 +92,7 @@ def _entry(path: str, task: str, item: object, keys: tuple[str, ...]) -> Entry:
         raise UsageError(f"{where} is a run of {ran!r}, not {task!r}")
     if variant not in plots.drawn_variants(run):
         raise UsageError(f"{where} holds no {variant!r} rows")
-    label = item.get("label")
+    label = item.get("label") if "label" in keys else None  # a curve's name: alpha entries'
     if label is not None and not (isinstance(label, str) and label):
         raise UsageError(f"{where}: label {label!r} is not a name")
     return Entry(task, variant, run, item["date"], _until(item, run, where), label)
@@ -424,9 +424,11 @@ TASK_TITLES = {
 
 
 def _tasks_in_order(entries: list[Entry]) -> list[str]:
-    """The entries' tasks, the paper's five in its order first."""
+    """The entries' tasks, the paper's five in its order (`TASK_PRESETS`') first."""
+    from piper_jax.config import TASK_PRESETS
+
     tasks = dict.fromkeys(e.task for e in entries)
-    return [t for t in TASK_TITLES if t in tasks] + [t for t in tasks if t not in TASK_TITLES]
+    return [t for t in TASK_PRESETS if t in tasks] + [t for t in tasks if t not in TASK_PRESETS]
 
 
 def _rows(entry: Entry) -> list[dict]:

@@ -154,6 +154,19 @@ def pooling_conflicts(
     return lines
 
 
+def _pyplot():
+    """matplotlib's pyplot on the file-only backend, or None (said on stdout) without it."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        print("matplotlib is not installed (pip install 'piper-jax[plot]'): no plot written")
+        return None
+    return plt
+
+
 def _steps_label(x: float, _pos: int) -> str:
     """Tick text for an env-step count: 0, 500, 50k, 1.5M (full numbers overlap)."""
     for scale, suffix in ((1e6, "M"), (1e3, "k")):
@@ -194,13 +207,8 @@ def success_plot(
     apart), of the variants `only` keeps where it names a folder, to the env steps `until`
     gives a folder, in the colours `colours` gives a curve (else matplotlib's cycle); False if
     matplotlib is missing."""
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        print("matplotlib is not installed (pip install 'piper-jax[plot]'): no plot written")
+    plt = _pyplot()
+    if plt is None:
         return False
     for line in pooling_conflicts(run_dirs, labels, only):
         print(
@@ -242,8 +250,7 @@ def _draw_curves(ax, drawn: list[tuple], colours: dict[str, str] | None) -> None
             alpha=0.25,
             color=line.get_color(),
         )
-    ax.set(xlabel="environment steps (per seed)", ylim=(-0.02, 1.02))
-    ax.set_ylabel("success rate")
+    ax.set(xlabel="environment steps (per seed)", ylabel="success rate", ylim=(-0.02, 1.02))
     ax.xaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(_steps_label))
     ax.grid(alpha=0.3)
 
@@ -257,23 +264,19 @@ def panels_plot(
     """One figure of side-by-side panels, as the paper lays out its figures (a task each):
     every (panel title, rows) of `panels` drawn as `curves(rows)`, one legend below them for
     every curve named, in `colours` where it names a curve; False if matplotlib is missing."""
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        print("matplotlib is not installed (pip install 'piper-jax[plot]'): no plot written")
+    plt = _pyplot()
+    if plt is None:
         return False
+    drawn = [(panel, sorted(curves(rows).items())) for panel, rows in panels]
     if colours is None:  # one colour per name in every panel, in first-drawn order
-        names = dict.fromkeys(name for _, rows in panels for name in sorted(curves(rows)))
+        names = dict.fromkeys(name for _, found in drawn for name, _ in found)
         cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]
         colours = {name: cycle[i % len(cycle)] for i, name in enumerate(names)}
     width = max(3.2 * len(panels), 6.4)  # room for the title and legend over one panel
     fig, axes = plt.subplots(1, len(panels), figsize=(width, 3.2), sharey=True, squeeze=False)
     handles: dict[str, object] = {}
-    for ax, (panel, rows) in zip(axes[0], panels, strict=True):
-        _draw_curves(ax, sorted(curves(rows).items()), colours)
+    for ax, (panel, found) in zip(axes[0], drawn, strict=True):
+        _draw_curves(ax, found, colours)
         ax.set_title(panel)
         if ax is not axes[0][0]:
             ax.set_ylabel("")

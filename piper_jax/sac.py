@@ -160,8 +160,8 @@ def critic_loss(
     next_action, next_logp = sample_tanh_gaussian(key, mean, log_std)
     q_next = spec.critic_net.apply(state.target_critic, x_next, next_action).min(axis=-1)
     gamma = spec.gamma if batch.discount is None else spec.gamma * batch.discount
-    target = batch.reward + gamma * (q_next - alpha * next_logp)
-    target = jax.lax.stop_gradient(jnp.clip(target, spec.q_min, spec.q_max))
+    raw = batch.reward + gamma * (q_next - alpha * next_logp)
+    target = jax.lax.stop_gradient(jnp.clip(raw, spec.q_min, spec.q_max))
     q = spec.critic_net.apply(critic_params, x, batch.action)
     loss = jnp.mean(jnp.sum((q - target[:, None]) ** 2, axis=-1))
     return loss, {
@@ -171,6 +171,11 @@ def critic_loss(
         # what the batch was rewarded with (sparse, HER-relabelled or the learned reward
         # model's): the part of target_mean that is not bootstrapped
         "reward_mean": batch.reward.mean(),
+        # the share of targets the clip moved: a critic whose targets all sit at one bound is
+        # flat there (a learned reward near +1 on every step drives a flat level's soft value,
+        # reward plus entropy bonus over 1 - gamma, past q_max; RESULTS.md, 2026-12-25)
+        "target_above_max": jnp.mean(raw > spec.q_max),
+        "target_below_min": jnp.mean(raw < spec.q_min),
     }
 
 

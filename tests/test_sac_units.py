@@ -193,6 +193,12 @@ def test_target_is_clipped_to_the_reward_range():
     )
     assert float(m["target_mean"]) == pytest.approx(-0.5)
     assert float(m["reward_mean"]) == pytest.approx(-5.0)  # the batch's, before the clip
+    assert float(m["target_below_min"]) == 1.0 and float(m["target_above_max"]) == 0.0
+    high = batch.replace(reward=5 * jnp.ones(8))  # above q_max = 0 whatever the bootstrap
+    _, m = sac.critic_loss(
+        spec, state.critic, state, high, jnp.float32(0.05), jax.random.PRNGKey(0)
+    )
+    assert float(m["target_above_max"]) == 1.0 and float(m["target_below_min"]) == 0.0
 
 
 def test_polyak_formula():

@@ -456,7 +456,7 @@ ACTOR_SATURATION_NATS = -50.0
 
 def _warn_saturated(rows: list[dict], warned: set, action_size: int = 0) -> None:
     """Warn once per member whose reward model, or whose low-level (or flat) actor, has
-    collapsed into the tanh's flat tails."""
+    collapsed into the tanh's flat tails, or whose critic's targets sit at their clip."""
     for row in rows:
         member = (row["variant"], row["seed"])
         if row.get("reward_saturated", 0.0) > SATURATION_WARNING and member not in warned:
@@ -482,6 +482,20 @@ def _warn_saturated(rows: list[dict], warned: set, action_size: int = 0) -> None
                 file=sys.stderr,
                 flush=True,
             )
+        for level in ("low", "high"):
+            clipped = row.get(f"{level}_target_above_max", 0.0)
+            critic = (f"{level} critic", *member)
+            if clipped > SATURATION_WARNING and critic not in warned:
+                warned.add(critic)
+                print(
+                    f"piper-jax: warning: the {level}-level critic of (variant, seed) {member} "
+                    f"had {clipped:.0%} of its targets above their clip at env step "
+                    f"{row['env_steps']}: it is flat there, so its actor follows the entropy "
+                    "term alone; for a learned reward --set learned_q_clip_scale=2 widens the "
+                    "clip (RFLAT on the maze, RESULTS.md)",
+                    file=sys.stderr,
+                    flush=True,
+                )
 
 
 def _nonfinite_members(state: pj.TrainState, rows: list[dict], members: list) -> list[tuple]:

@@ -534,6 +534,23 @@ def test_saturated_actor_is_warned_once(capsys):
     assert "warning" not in capsys.readouterr().err
 
 
+def test_critic_at_its_clip_is_warned_once_per_level(capsys):
+    from experiments.train_run import _warn_saturated
+
+    warned: set = set()
+    rows = [
+        {"variant": "rflat", "seed": 0, "env_steps": 10, "low_target_above_max": 0.99},
+        {"variant": "rflat", "seed": 1, "env_steps": 10, "low_target_above_max": 0.30},
+        {"variant": "piper", "seed": 0, "env_steps": 10, "high_target_above_max": 0.95},
+    ]
+    _warn_saturated(rows, warned)
+    _warn_saturated(rows, warned)
+    err = capsys.readouterr().err
+    assert err.count("warning") == 2 and "learned_q_clip_scale" in err
+    assert "low-level critic of (variant, seed) ('rflat', 0)" in err
+    assert "high-level critic of (variant, seed) ('piper', 0)" in err
+
+
 def test_env_differences_ignore_fields_a_run_predates_at_their_defaults():
     import envs_mjx
     from experiments import run_dir

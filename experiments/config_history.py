@@ -18,6 +18,9 @@ FIELDS_BEFORE_THEY_EXISTED: dict[str, Any] = {
     # the pull on the pre-tanh means: added off in session 43, on by default since 2026-12-23
     "low_mean_l2": 0.0,
     "low_mean_l2_bound": 0.0,
+    # the critic clip's width for a learned reward: 1 (as None reads today for all but a flat
+    # learned reward, 2 since 2026-12-25) before the field existed
+    "learned_q_clip_scale": 1.0,
 }
 
 

@@ -1,19 +1,18 @@
 """`piper-jax figures`: the paper-style figure of each task (one curve per method) and one table
 of every method's final success, from the runs a manifest names.
 
-The manifest (`experiments/results/figures.json`) names, per task, the run folder that stands
-for each method and the date it ran: RESULTS.md has many runs of one method (settings tried,
-cards, paces), and the figures draw one of each. Every other entry of the table is read from
-the runs' metrics and configs; the settings columns say where a run's differ from another's
-(target pace, mean pull, labelling, a budget cut short), so a method that has not run with
-today's defaults shows it. An entry's optional `until` (env steps) reads a run that went past
-the budget as it was there: its table row and curve stop at that step. Each method keeps its
-colour in every task's figure. The table ends with what the protocol (every task and method, 5
-seeds, the paper's budget, today's defaults) still lacks per task. The paper's own figures are
-drawn from the same runs under `paper/`, a panel per task: the success-rate comparison, the
-hindsight-relabelling, target-network and dense-reward ablations, and the alpha ablation from
-the manifest's optional "alpha" entries (task -> list of {label, variant, run, date}, a curve
-per label).
+The manifest (`experiments/results/figures.json`) names, per task, the run folder that stands for
+each method and the date it ran: RESULTS.md has many runs of one method (settings tried, cards,
+paces), and the figures draw one of each. Every other entry of the table is read from the runs'
+metrics and configs; the settings columns say where a run's differ from another's (target pace,
+mean pull, labelling, critic clip, a budget cut short), so a method that has not run with today's
+defaults shows it. An entry's optional `until` (env steps) reads a run that went past the budget as
+it was there: its table row and curve stop at that step. Each method keeps its colour in every
+task's figure. The table ends with what the protocol (every task and method, 5 seeds, the paper's
+budget, today's defaults) still lacks per task. The paper's own figures are drawn from the same
+runs under `paper/`, a panel per task: the success-rate comparison, the hindsight-relabelling,
+target-network and dense-reward ablations, and the alpha ablation from the manifest's optional
+"alpha" entries (task -> list of {label, variant, run, date}, a curve per label).
 
     piper-jax figures                     # experiments/results/figures.json, written beside it
     piper-jax figures --manifest M.json --out DIR
@@ -180,7 +179,11 @@ def setting_columns(config: dict, variant: str, hparams: dict | None) -> dict[st
         labelling = "not recorded"
     else:
         labelling = str(float(f"{float(hparams['pref_relabel_prob']):.3g}"))  # 0.8 in float32
-    return {"targets": targets, "mean pull": pull, "labelling": labelling}
+    clip = "-"  # the width of the clip on the critic that reads a learned or dense reward
+    if parts.learns_reward or parts.pebble or parts.dense_reward:
+        recorded = config.get("learned_q_clip_scale")
+        clip = f"{TrainConfig(variant=variant, learned_q_clip_scale=recorded).q_clip_scale:g}x"
+    return {"targets": targets, "mean pull": pull, "labelling": labelling, "critic clip": clip}
 
 
 def run_settings(entry: Entry) -> dict[str, str]:
@@ -228,6 +231,7 @@ def protocol_gaps(rows: list[dict]) -> dict[str, dict]:
                 ("targets", "targets"),
                 ("mean pull", "pull"),
                 ("labelling", "labels"),
+                ("critic clip", "critic clip"),
             ):
                 if r[key] != today[key]:
                     why.append(f"{name} {r[key]}")
@@ -278,9 +282,9 @@ def markdown(rows: list[dict], root: str) -> str:
     """The table as markdown, run folders relative to `root`."""
     lines = [
         "| task | method | final success (mean +/- std) | largest fall | seeds | "
-        "env steps per seed (budget) | targets (low / high) | mean pull | labelling | card | "
-        "date | training (s) | run |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "env steps per seed (budget) | targets (low / high) | mean pull | labelling | "
+        "critic clip | card | date | training (s) | run |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         run = os.path.relpath(r["run"], root)
@@ -294,7 +298,7 @@ def markdown(rows: list[dict], root: str) -> str:
             f"{r['final_success_mean']:.2f} +/- {r['final_success_std']:.2f} | "
             f"{r['largest_fall_mean']:.2f} | {r['seeds']} | "
             f"{steps} | {r['targets']} | {r['mean pull']} | {r['labelling']} | "
-            f"{r['card']} | {r['date']} | {r['wall_time_s']:,.0f} | `{run}` |"
+            f"{r['critic clip']} | {r['card']} | {r['date']} | {r['wall_time_s']:,.0f} | `{run}` |"
         )
     lines += [
         "",
@@ -316,9 +320,9 @@ def gaps_markdown(gaps: dict[str, dict]) -> list[str]:
     today = today_settings("maze", "piper")  # the paces and pull every hierarchy starts with
     lines = [
         f"Against the protocol ({PROTOCOL_SEEDS} seeds, the paper's budget, today's defaults: "
-        f"targets {today['targets']}, pull {today['mean pull']}, labels as the variant's "
-        "default), what each task still lacks; a setting named is the run's where it differs "
-        "from today's:",
+        f"targets {today['targets']}, pull {today['mean pull']}, labels and critic clip as "
+        "the variant's default), what each task still lacks; a setting named is the run's where "
+        "it differs from today's:",
         "",
         "| task | not run | run, short of the protocol |",
         "|---|---|---|",

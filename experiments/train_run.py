@@ -491,8 +491,9 @@ def _warn_saturated(rows: list[dict], warned: set, action_size: int = 0) -> None
                     f"piper-jax: warning: the {level}-level critic of (variant, seed) {member} "
                     f"had {clipped:.0%} of its targets above their clip at env step "
                     f"{row['env_steps']}: it is flat there, so its actor follows the entropy "
-                    "term alone; for a learned reward --set learned_q_clip_scale=2 widens the "
-                    "clip (RFLAT on the maze, RESULTS.md)",
+                    "term alone; for a learned reward --set learned_q_clip_scale=N sets the "
+                    "clip to N/(1-gamma) (by default 2 for a flat level, 1 for a high one; "
+                    "RFLAT on the maze, RESULTS.md)",
                     file=sys.stderr,
                     flush=True,
                 )

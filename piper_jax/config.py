@@ -48,6 +48,9 @@ VARIANT_NOTES: dict[str, str] = {
     "pebble_dense": "PEBBLE: ensemble reward model from a dense-reward scripted teacher",
 }
 IMPLEMENTED_VARIANTS = tuple(VARIANT_NOTES)
+# The width, in 1/(1-gamma), of a flat level's critic clip for a learned reward when
+# `learned_q_clip_scale` is None (see there).
+FLAT_LEARNED_Q_CLIP_SCALE = 2.0
 
 # Per-task numbers from the paper (Section 5.1) and the released code (facts file).
 TASK_PRESETS: dict[str, dict[str, Any]] = {
@@ -109,7 +112,13 @@ class TrainConfig:
     high_auto_entropy: bool | None = None
     # Critic targets are clipped to the return range the level's reward implies; a learned reward
     # is only defined up to a shift (Bradley-Terry), so its range can be widened by this factor.
-    learned_q_clip_scale: float = 1.0
+    # None: 2 for a flat level's learned reward (RFLAT, PEBBLE-Dense), 1 elsewhere (the high
+    # level's learned reward, SAC-Dense's distances). A flat level whose reward model drifts to
+    # the top of (-1, 1) has a soft value of (r + gamma * alpha * H) / (1 - gamma), about 110
+    # on the maze, past 1/(1-gamma): at 1 its critic went flat at the clip and RFLAT's maze
+    # success fell to 0.02; at 2 it ends at 0.57 (H200, 2026-12-25, RESULTS.md). A number
+    # applies to every level it did before (runs written before 2026-12-25 store 1.0).
+    learned_q_clip_scale: float | None = None
     # "episode" (the release's ratio), "step" or "grad" (Algorithm 1). "step" at 32 envs per seed
     # moved the targets once per 320 gradient steps and kept FLAT at 0.00 on the kitchen at the
     # paper's size; "episode" solves it (0.99, RESULTS.md, 2026-12-22).
@@ -200,6 +209,20 @@ class TrainConfig:
     def pebble(self) -> bool:
         """PEBBLE-Dense: an ensemble reward model from scripted-teacher preferences."""
         return self.variant == "pebble_dense"
+
+    @property
+    def flat_learned_reward(self) -> bool:
+        """RFLAT and PEBBLE-Dense: one level, rewarded by a learned model."""
+        return (self.learns_reward and not self.hierarchical) or self.pebble
+
+    @property
+    def q_clip_scale(self) -> float:
+        """How much wider than the reward's own return range the clip of the critic that reads
+        a learned (or SAC-Dense's) reward is: `learned_q_clip_scale`, else
+        `FLAT_LEARNED_Q_CLIP_SCALE` for a flat learned reward and 1 elsewhere."""
+        if self.learned_q_clip_scale is not None:
+            return float(self.learned_q_clip_scale)
+        return FLAT_LEARNED_Q_CLIP_SCALE if self.flat_learned_reward else 1.0
 
     def _check_pace(self, name: str, pace: str | int | None) -> None:
         """A target pace names a mode or a whole number of gradient steps that divides each
@@ -304,6 +327,9 @@ class TrainConfig:
             raise ValueError(f"low_mean_l2_bound: expected >= 0, got {self.low_mean_l2_bound!r}")
         for name in ("polyak_every", "high_polyak_every"):
             self._check_pace(name, getattr(self, name))
+        clip = self.learned_q_clip_scale
+        if clip is not None and (isinstance(clip, bool) or not clip > 0):
+            raise ValueError(f"learned_q_clip_scale: expected > 0 or None, got {clip!r}")
         if not 0.0 < self.gamma < 1.0:
             raise ValueError(f"gamma: expected a value in (0, 1), got {self.gamma!r}")
         if self.buffer_episodes and self.buffer_episodes < self.num_envs:

@@ -117,12 +117,10 @@ def _level_specs(config: TrainConfig, env: envs_mjx.Env) -> tuple[sac.SACSpec, s
         dtype=config.compute_dtype,
     )
     learned = config.learns_reward  # rewards in (-1, 1) from the tanh reward model
-    scale = config.learned_q_clip_scale
+    scale = config.q_clip_scale  # one critic per config reads a learned or dense reward
     learned_range = dict(q_min=-scale * horizon_return, q_max=scale * horizon_return)
     low_range = (
-        learned_range
-        if (learned and not config.hierarchical) or config.pebble
-        else dict(q_min=-horizon_return, q_max=0.0)
+        learned_range if config.flat_learned_reward else dict(q_min=-horizon_return, q_max=0.0)
     )
     if config.dense_reward:  # distances in metres, a few per step at most
         low_range = dict(q_min=-scale * horizon_return, q_max=0.0)

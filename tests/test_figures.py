@@ -123,6 +123,22 @@ def test_a_run_cut_short_is_marked(tmp_path):
     assert "| 2,000 (cut: 50% of 4,000) |" in text
 
 
+def test_a_flat_learned_reward_at_the_old_critic_clip_falls_short(tmp_path):
+    """RFLAT's clip was 1/(1-gamma) before 2026-12-25 (recorded 1.0, or absent) and is twice
+    that today (None); PIPER's high level keeps 1, so its old runs stay in the protocol."""
+    runs = {"old": ("rflat", 1.0), "today": ("rflat", None), "piper": ("piper", 1.0)}
+    rows = {}
+    for name, (variant, clip) in runs.items():
+        _fake_run(str(tmp_path / name), "maze", {variant: [0.5]}, {"learned_q_clip_scale": clip})
+        path = _manifest(tmp_path, {"maze": [{"variant": variant, "run": name, "date": "d"}]})
+        (rows[name],) = figures.table_rows(figures.load_manifest(path))
+    assert [rows[n]["critic clip"] for n in runs] == ["1x", "2x", "1x"]
+    short = {n: figures.protocol_gaps([r])["maze"]["differs"] for n, r in rows.items()}
+    assert "critic clip 1x" in short["old"]["rflat"]
+    assert not any("critic clip" in why for why in short["today"]["rflat"])
+    assert not any("critic clip" in why for why in short["piper"]["piper"])
+
+
 def test_a_hierarchy_written_before_the_high_pace_shows_one_pace(tmp_path):
     _fake_run(str(tmp_path / "a"), "maze", {"hier": [0.5]}, {"polyak_every": "step"})
     path = _manifest(tmp_path, {"maze": [{"variant": "hier", "run": "a", "date": "d"}]})

@@ -327,6 +327,27 @@ def test_the_hinge_reaches_the_low_level_alone_by_default():
     assert flat.mean_l2 == 0.0 and none is None
 
 
+def test_the_learned_reward_clip_is_twice_as_wide_for_a_flat_level_by_default():
+    """None widens the clip of a flat learned reward (RFLAT, PEBBLE-Dense) to 2/(1-gamma) and
+    leaves PIPER's high level and SAC-Dense at 1/(1-gamma); a number applies to each."""
+    from piper_jax import train
+
+    env = envs_mjx.make("maze")
+
+    def clip(variant, level, **changes):
+        specs = train._level_specs(TrainConfig(variant=variant, **changes), env)
+        spec = specs[0 if level == "low" else 1]
+        return round(spec.q_min, 6), round(spec.q_max, 6)
+
+    assert clip("rflat", "low") == clip("pebble_dense", "low") == (-200.0, 200.0)
+    assert clip("piper", "high") == (-100.0, 100.0) and clip("piper", "low") == (-100.0, 0.0)
+    assert clip("sac_dense", "low") == (-100.0, 0.0)
+    assert clip("rflat", "low", learned_q_clip_scale=1.0) == (-100.0, 100.0)
+    assert clip("piper", "high", learned_q_clip_scale=3) == (-300.0, 300.0)
+    with pytest.raises(ValueError, match="learned_q_clip_scale"):
+        TrainConfig(variant="rflat", learned_q_clip_scale=0.0).validate()
+
+
 def test_high_auto_entropy_sets_the_high_level_alone():
     """`high_auto_entropy` overrides `auto_entropy` for the high level only; None follows it."""
     from piper_jax import train

@@ -149,8 +149,9 @@ def _pace(value: str | int) -> str:
 
 def setting_columns(config: dict, variant: str, hparams: dict | None) -> dict[str, str]:
     """What sets a run of `variant` apart from another: its target paces, its pull on the low
-    level's pre-tanh means and its labelling, from a config as the run recorded it and the
-    variant's hparams (None: not recorded); "-" where the method has no such part."""
+    level's pre-tanh means, its labelling and the clip on the critic that reads its learned (or
+    dense) reward, from a config as the run recorded it and the variant's hparams (None: not
+    recorded); "-" where the method has no such part."""
     from piper_jax.config import TrainConfig
 
     parts = TrainConfig(variant=variant)  # which parts the method has, not its settings

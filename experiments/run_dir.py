@@ -27,8 +27,13 @@ CHECKPOINTS = "checkpoints"
 
 
 def config_to_json(cfg) -> dict:
-    """A JSON-able dict of a config dataclass, TrainConfig or an env's (tuples become lists)."""
-    return json.loads(json.dumps(dataclasses.asdict(cfg)))
+    """A JSON-able dict of a config dataclass, TrainConfig or an env's (tuples become lists).
+    A TrainConfig's `learned_q_clip_scale` is written as the number in force (None resolves by
+    variant), so a run reads back, resumes and compares as it ran if that default moves again."""
+    out = json.loads(json.dumps(dataclasses.asdict(cfg)))
+    if isinstance(cfg, pj.TrainConfig):
+        out["learned_q_clip_scale"] = cfg.q_clip_scale
+    return out
 
 
 def env_config_to_json(env) -> dict:

@@ -328,7 +328,9 @@ class TrainConfig:
         for name in ("polyak_every", "high_polyak_every"):
             self._check_pace(name, getattr(self, name))
         clip = self.learned_q_clip_scale
-        if clip is not None and (isinstance(clip, bool) or not clip > 0):
+        if clip is not None and (
+            not isinstance(clip, int | float) or isinstance(clip, bool) or clip <= 0
+        ):
             raise ValueError(f"learned_q_clip_scale: expected > 0 or None, got {clip!r}")
         if not 0.0 < self.gamma < 1.0:
             raise ValueError(f"gamma: expected a value in (0, 1), got {self.gamma!r}")

@@ -344,8 +344,28 @@ def test_the_learned_reward_clip_is_twice_as_wide_for_a_flat_level_by_default():
     assert clip("sac_dense", "low") == (-100.0, 0.0)
     assert clip("rflat", "low", learned_q_clip_scale=1.0) == (-100.0, 100.0)
     assert clip("piper", "high", learned_q_clip_scale=3) == (-300.0, 300.0)
-    with pytest.raises(ValueError, match="learned_q_clip_scale"):
-        TrainConfig(variant="rflat", learned_q_clip_scale=0.0).validate()
+    for bad in (0.0, "none"):
+        with pytest.raises(ValueError, match="learned_q_clip_scale"):
+            TrainConfig(variant="rflat", learned_q_clip_scale=bad).validate()
+    # every other variant's critics are where the old default (1.0) had them
+    from piper_jax.config import IMPLEMENTED_VARIANTS
+
+    for variant in set(IMPLEMENTED_VARIANTS) - {"rflat", "pebble_dense"}:
+        for level in ("low", "high") if TrainConfig(variant=variant).hierarchical else ("low",):
+            assert clip(variant, level) == clip(variant, level, learned_q_clip_scale=1.0), variant
+
+
+def test_a_config_is_written_with_the_clip_in_force():
+    """config.json records the number None resolved to, so a run reads back as it ran."""
+    from experiments import run_dir
+
+    def written(variant, **changes):
+        return run_dir.config_to_json(TrainConfig(variant=variant, **changes))
+
+    assert written("rflat")["learned_q_clip_scale"] == 2.0
+    assert written("piper")["learned_q_clip_scale"] == 1.0
+    assert written("rflat", learned_q_clip_scale=1.0)["learned_q_clip_scale"] == 1.0
+    assert run_dir.config_from_json(written("rflat")).q_clip_scale == 2.0
 
 
 def test_high_auto_entropy_sets_the_high_level_alone():

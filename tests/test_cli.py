@@ -1,5 +1,6 @@
 """The piper-jax command line end to end at toy size: files, resume, SIGINT, bad input."""
 
+import dataclasses
 import json
 import os
 import signal
@@ -266,11 +267,12 @@ def test_a_config_written_before_the_mean_pull_reads_without_it():
 
     written = run_dir.config_to_json(pj.TrainConfig())
     assert written["low_mean_l2"] > 0.0  # the default since 2026-12-23
-    assert run_dir.config_from_json(written) == pj.TrainConfig()
+    as_written = pj.TrainConfig(learned_q_clip_scale=1.0)  # the clip in force, not None
+    assert run_dir.config_from_json(written) == as_written
     old = {k: v for k, v in written.items() if k not in ("low_mean_l2", "low_mean_l2_bound")}
     cfg = run_dir.config_from_json(old)
     assert (cfg.low_mean_l2, cfg.low_mean_l2_bound) == (0.0, 0.0)
-    assert cfg == pj.TrainConfig(low_mean_l2=0.0, low_mean_l2_bound=0.0)
+    assert cfg == dataclasses.replace(as_written, low_mean_l2=0.0, low_mean_l2_bound=0.0)
     # the high level's own pace: before it existed, the high targets followed polyak_every's
     older = {k: v for k, v in old.items() if k != "high_polyak_every"}
     assert run_dir.config_from_json(older).high_polyak_every is None

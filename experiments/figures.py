@@ -181,7 +181,7 @@ def setting_columns(config: dict, variant: str, hparams: dict | None) -> dict[st
     else:
         labelling = str(float(f"{float(hparams['pref_relabel_prob']):.3g}"))  # 0.8 in float32
     clip = "-"  # the width of the clip on the critic that reads a learned or dense reward
-    if parts.learns_reward or parts.pebble or parts.dense_reward:
+    if parts.reads_q_clip_scale:
         recorded = config.get("learned_q_clip_scale")
         clip = f"{TrainConfig(variant=variant, learned_q_clip_scale=recorded).q_clip_scale:g}x"
     return {"targets": targets, "mean pull": pull, "labelling": labelling, "critic clip": clip}

@@ -216,6 +216,12 @@ class TrainConfig:
         return (self.learns_reward and not self.hierarchical) or self.pebble
 
     @property
+    def reads_q_clip_scale(self) -> bool:
+        """Whether one of the method's critics reads a learned (or SAC-Dense's) reward, whose
+        clip `q_clip_scale` sets."""
+        return self.learns_reward or self.pebble or self.dense_reward
+
+    @property
     def q_clip_scale(self) -> float:
         """How much wider than the reward's own return range the clip of the critic that reads
         a learned (or SAC-Dense's) reward is: `learned_q_clip_scale`, else

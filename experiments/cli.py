@@ -192,7 +192,7 @@ def _cmd_compare(args) -> int:
 def _cmd_figures(args) -> int:
     from experiments import figures
 
-    return figures.run(args.manifest, args.out)
+    return figures.run(args.manifest, args.out, args.readme)
 
 
 def _cmd_export(args) -> int:
@@ -344,6 +344,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="which run stands for each method on each task (default: %(default)s)",
     )
     p.add_argument("--out", default=None, help="default: the manifest's folder")
+    p.add_argument(
+        "--readme",
+        default=None,
+        help="also rewrite this file's final-success matrix (between its two marker lines)",
+    )
     p.set_defaults(fn=_cmd_figures)
 
     p = sub.add_parser(

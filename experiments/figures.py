@@ -9,13 +9,15 @@ mean pull, labelling, critic clip, a budget cut short), so a method that has not
 defaults shows it. An entry's optional `until` (env steps) reads a run that went past the budget as
 it was there: its table row and curve stop at that step. Each method keeps its colour in every
 task's figure. The table ends with what the protocol (every task and method, 5 seeds, the paper's
-budget, today's defaults) still lacks per task. The paper's own figures are drawn from the same
+budget, today's defaults) still lacks per task, and starts with a methods-by-tasks matrix of final
+success, which `--readme` also writes into the README. The paper's own figures are drawn from the same
 runs under `paper/`, a panel per task: the success-rate comparison, the hindsight-relabelling,
 target-network and dense-reward ablations, and the alpha ablation from the manifest's optional
 "alpha" entries (task -> list of {label, variant, run, date}, a curve per label).
 
     piper-jax figures                     # experiments/results/figures.json, written beside it
     piper-jax figures --manifest M.json --out DIR
+    piper-jax figures --readme README.md  # also the README's final-success matrix
 """
 
 from __future__ import annotations
@@ -280,8 +282,13 @@ def table_rows(entries: list[Entry]) -> list[dict]:
 
 
 def markdown(rows: list[dict], root: str) -> str:
-    """The table as markdown, run folders relative to `root`."""
+    """As markdown: the methods-by-tasks matrix (`matrix_markdown`), every row with the
+    settings it ran with, and what the protocol still lacks; run folders relative to `root`."""
     lines = [
+        *matrix_markdown(rows),
+        "",
+        "Every row, with the settings it ran with:",
+        "",
         "| task | method | final success (mean +/- std) | largest fall | seeds | "
         "env steps per seed (budget) | targets (low / high) | mean pull | labelling | "
         "critic clip | card | date | training (s) | run |",
@@ -343,6 +350,56 @@ def gaps_markdown(gaps: dict[str, dict]) -> list[str]:
             *(f"- `{command}`" for command in fill),
         ]
     return lines
+
+
+def matrix_markdown(rows: list[dict]) -> list[str]:
+    """Final success at a glance: a row per method (in `piper_jax.VARIANTS`' order), a column
+    per task (the paper's order), each cell the row's mean +/- std over seeds; a cell whose run
+    falls short of the protocol (`protocol_gaps`) is marked `*`, a method not run `-`."""
+    from piper_jax import VARIANTS
+    from piper_jax.config import TASK_PRESETS
+
+    gaps = protocol_gaps(rows)
+    cells = {(r["task"], r["variant"]): r for r in rows}
+    lines = [
+        "| method | " + " | ".join(TASK_PRESETS) + " |",
+        "|---|" + "---|" * len(TASK_PRESETS),
+    ]
+    for variant in VARIANTS:
+        out = []
+        for task in TASK_PRESETS:
+            r = cells.get((task, variant))
+            if r is None:
+                out.append("-")
+                continue
+            short = "*" if variant in gaps[task]["differs"] else ""
+            out.append(f"{r['final_success_mean']:.2f} +/- {r['final_success_std']:.2f}{short}")
+        lines.append(f"| {variant} | " + " | ".join(out) + " |")
+    return [
+        *lines,
+        "",
+        "Final success of the deterministic policy on fresh episodes, mean +/- std over seeds "
+        "(each seed's last evaluation); `*`: the run falls short of the protocol (too few "
+        "seeds, a budget cut short or older settings; `experiments/results/methods.md` says "
+        "how), `-`: not run.",
+    ]
+
+
+# The README's copy of `matrix_markdown`, between these lines (`piper-jax figures --readme`).
+README_START = "<!-- final-success matrix: written by `piper-jax figures --readme README.md` -->"
+README_END = "<!-- end of the final-success matrix -->"
+
+
+def readme_with_matrix(text: str, matrix: list[str]) -> str:
+    """`text` with the lines between `README_START` and `README_END` replaced by `matrix`."""
+    start, end = text.find(README_START), text.find(README_END)
+    if start < 0 or end < start:
+        raise UsageError(
+            f"the README has no final-success block: put a line {README_START!r} and, below "
+            f"it, a line {README_END!r} where the table goes"
+        )
+    head = text[: start + len(README_START)]
+    return head + "\n\n" + "\n".join(matrix) + "\n\n" + text[end:]
 
 
 def reproduce_groups(variants: list[str]) -> str:
@@ -483,13 +540,23 @@ def write_paper_figures(entries: list[Entry], alpha: list[Entry], out: str) -> l
     return written
 
 
-def run(manifest: str, out: str | None) -> int:
+def run(manifest: str, out: str | None, readme: str | None = None) -> int:
     """Writes the figures (`<task>/methods.png`, `paper/<figure>.png`) and `methods.md` /
-    `methods.json` into `out` (the manifest's folder by default) and prints the table."""
+    `methods.json` into `out` (the manifest's folder by default) and prints the table; with
+    `readme`, rewrites that file's final-success block (`readme_with_matrix`) too."""
     entries, alpha = load_manifest(manifest), load_alpha(manifest)
     out = out or os.path.dirname(os.path.abspath(manifest))
     rows = table_rows(entries)
     text = markdown(rows, out)
+    if readme is not None:
+        try:
+            with open(readme) as f:
+                old = f.read()
+        except OSError as e:
+            raise UsageError(f"cannot read the README {readme}: {e.strerror}") from e
+        new = readme_with_matrix(old, matrix_markdown(rows))  # raises before any file is written
+        with open(readme, "w") as f:
+            f.write(new)
     os.makedirs(out, exist_ok=True)
     with open(os.path.join(out, "methods.md"), "w") as f:
         f.write(text)

@@ -341,3 +341,52 @@ def test_figures_refuses_bad_alpha_entries(tmp_path, alpha, match):
     _fake_run(str(tmp_path / "m"), "maze", {"piper": [1.0]})
     with pytest.raises(UsageError, match=match):
         figures.load_alpha(_alpha_manifest(tmp_path, alpha))
+
+
+def test_matrix_has_a_cell_per_method_and_task_marking_short_and_missing_runs(two_runs):
+    entries = [
+        {"variant": "piper", "run": "a", "date": "2026-12-24"},
+        {"variant": "flat", "run": "b", "date": "2026-12-13"},
+    ]
+    rows = figures.table_rows(figures.load_manifest(_manifest(two_runs, {"push": entries})))
+    lines = figures.matrix_markdown(rows)
+    assert lines[0] == "| method | maze | pick_place | push | hollow | kitchen |"
+    cells = [line.strip("| ").split(" | ") for line in lines[2:14]]
+    by_method = {row[0]: row[1:] for row in cells}
+    # piper: 2 seeds, so short of the protocol's 5; flat ran at the old pace; hier not named
+    assert by_method["piper"][2] == "0.75 +/- 0.25*"
+    assert by_method["flat"][2] == "0.25 +/- 0.00*"
+    assert by_method["hier"] == ["-"] * 5
+    assert by_method["piper"][0] == "-"
+
+
+def test_readme_matrix_is_rewritten_between_its_markers_and_refused_without_them(two_runs, capsys):
+    from experiments import cli
+
+    entries = [{"variant": "piper", "run": "a", "date": "2026-12-24"}]
+    path = _manifest(two_runs, {"push": entries})
+    readme = two_runs / "README.md"
+    readme.write_text(f"# A\n\n{figures.README_START}\nold table\n{figures.README_END}\n\ntail\n")
+    args = ["figures", "--manifest", path, "--out", str(two_runs / "out"), "--readme"]
+    assert cli.main([*args, str(readme)]) == 0
+    text = readme.read_text()
+    assert "old table" not in text and "| piper | - | - | 0.75 +/- 0.25* | - | - |" in text
+    assert text.startswith("# A\n\n") and text.endswith(f"{figures.README_END}\n\ntail\n")
+    assert cli.main([*args, str(readme)]) == 0 and readme.read_text() == text  # idempotent
+    bare = two_runs / "BARE.md"
+    bare.write_text("no markers\n")
+    capsys.readouterr()
+    assert cli.main([*args, str(bare)]) == 2
+    assert "no final-success block" in capsys.readouterr().err
+    assert bare.read_text() == "no markers\n"  # left as it was
+
+
+def test_the_committed_readme_matrix_follows_the_committed_manifest():
+    """README.md's final-success matrix is what `piper-jax figures --readme README.md` writes
+    from experiments/results/figures.json: a changed manifest without the rerun fails here."""
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    rows = figures.table_rows(figures.load_manifest(os.path.join(root, figures.DEFAULT_MANIFEST)))
+    with open(os.path.join(root, "README.md")) as f:
+        text = f.read()
+    fresh = figures.readme_with_matrix(text, figures.matrix_markdown(rows))
+    assert fresh == text, "README.md's matrix is stale: run `piper-jax figures --readme README.md`"

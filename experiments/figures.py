@@ -9,11 +9,12 @@ mean pull, labelling, critic clip, a budget cut short), so a method that has not
 defaults shows it. An entry's optional `until` (env steps) reads a run that went past the budget as
 it was there: its table row and curve stop at that step. Each method keeps its colour in every
 task's figure. The table ends with what the protocol (every task and method, 5 seeds, the paper's
-budget, today's defaults) still lacks per task, and starts with a methods-by-tasks matrix of final
-success, which `--readme` also writes into the README. The paper's own figures are drawn from the same
-runs under `paper/`, a panel per task: the success-rate comparison, the hindsight-relabelling,
-target-network and dense-reward ablations, and the alpha ablation from the manifest's optional
-"alpha" entries (task -> list of {label, variant, run, date}, a curve per label).
+budget, today's defaults) still lacks per task, and starts with a methods-by-tasks matrix of
+final success, which `--readme` also writes into the README. The paper's own figures are drawn
+from the same runs under `paper/`, a panel per task: the success-rate comparison, the
+hindsight-relabelling, target-network and dense-reward ablations, and the alpha ablation from the
+manifest's optional "alpha" entries (task -> list of {label, variant, run, date},
+a curve per label).
 
     piper-jax figures                     # experiments/results/figures.json, written beside it
     piper-jax figures --manifest M.json --out DIR

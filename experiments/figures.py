@@ -285,8 +285,9 @@ def table_rows(entries: list[Entry]) -> list[dict]:
 def markdown(rows: list[dict], root: str) -> str:
     """As markdown: the methods-by-tasks matrix (`matrix_markdown`), every row with the
     settings it ran with, and what the protocol still lacks; run folders relative to `root`."""
+    gaps = protocol_gaps(rows)
     lines = [
-        *matrix_markdown(rows),
+        *matrix_markdown(rows, gaps),
         "",
         "Every row, with the settings it ran with:",
         "",
@@ -318,7 +319,7 @@ def markdown(rows: list[dict], root: str) -> str:
         "other runs (RESULTS.md and BENCHMARKS.md say which); env steps are per seed, the budget "
         "the run asked for (a run stops at the first whole training chunk past it).",
         "",
-        *gaps_markdown(protocol_gaps(rows)),
+        *gaps_markdown(gaps),
     ]
     return "\n".join(lines) + "\n"
 
@@ -353,14 +354,15 @@ def gaps_markdown(gaps: dict[str, dict]) -> list[str]:
     return lines
 
 
-def matrix_markdown(rows: list[dict]) -> list[str]:
+def matrix_markdown(rows: list[dict], gaps: dict[str, dict] | None = None) -> list[str]:
     """Final success at a glance: a row per method (in `piper_jax.VARIANTS`' order), a column
     per task (the paper's order), each cell the row's mean +/- std over seeds; a cell whose run
-    falls short of the protocol (`protocol_gaps`) is marked `*`, a method not run `-`."""
+    falls short of the protocol (`gaps`, by default `protocol_gaps(rows)`) is marked `*`, a
+    method not run `-`."""
     from piper_jax import VARIANTS
     from piper_jax.config import TASK_PRESETS
 
-    gaps = protocol_gaps(rows)
+    gaps = protocol_gaps(rows) if gaps is None else gaps
     cells = {(r["task"], r["variant"]): r for r in rows}
     lines = [
         "| method | " + " | ".join(TASK_PRESETS) + " |",
@@ -381,8 +383,8 @@ def matrix_markdown(rows: list[dict]) -> list[str]:
         "",
         "Final success of the deterministic policy on fresh episodes, mean +/- std over seeds "
         "(each seed's last evaluation); `*`: the run falls short of the protocol (too few "
-        "seeds, a budget cut short or older settings; `experiments/results/methods.md` says "
-        "how), `-`: not run.",
+        "seeds, a budget cut short or older settings; the protocol table at the end of "
+        "`experiments/results/methods.md` says how), `-`: not run.",
     ]
 
 

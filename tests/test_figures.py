@@ -351,7 +351,10 @@ def test_matrix_has_a_cell_per_method_and_task_marking_short_and_missing_runs(tw
     rows = figures.table_rows(figures.load_manifest(_manifest(two_runs, {"push": entries})))
     lines = figures.matrix_markdown(rows)
     assert lines[0] == "| method | maze | pick_place | push | hollow | kitchen |"
-    cells = [line.strip("| ").split(" | ") for line in lines[2:14]]
+    from piper_jax import VARIANTS
+
+    cells = [line.strip("| ").split(" | ") for line in lines[2 : 2 + len(VARIANTS)]]
+    assert len(cells) == len(VARIANTS) and lines[2 + len(VARIANTS)] == ""
     by_method = {row[0]: row[1:] for row in cells}
     # piper: 2 seeds, so short of the protocol's 5; flat ran at the old pace; hier not named
     assert by_method["piper"][2] == "0.75 +/- 0.25*"

@@ -3,6 +3,7 @@
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from toy import toy_probe_run
 
 from experiments import probe_pebble
 from experiments.cli import main
@@ -55,17 +56,9 @@ def test_pearson_known_answers():
 @pytest.mark.slow  # a diagnostic probe of #8, not the product's path: a training compile
 def test_probe_reads_a_toy_pebble_run(tmp_path):
     out = str(tmp_path / "run")
-    steps = 2 * 2 * 60  # two chunks of one training step of 2 envs x 60 steps
-    toy = [
-        "train", "--task", "maze", "--variant", "pebble_dense", "--seeds", "0", "1",
-        "--total-steps", str(steps), "--eval-every", str(steps), "--checkpoint-every", str(steps),
-        "--eval-episodes", "1", "--num-envs", "2", "--set", "hidden=[16]",
-        "--set", "reward_hidden=[16]", "--set", "low_batch_size=16",
-        "--set", "updates_per_episode=1", "--set", "steps_per_chunk=1",
-        "--set", "pebble_queries=4", "--set", "pebble_feedback=8", "--set", "pebble_segment=10",
-        "--set", "env_overrides=[['layout','open'],['goal_radius_cells',3],['horizon',60]]",
-        "--out", out,
-    ]  # fmt: skip
+    toy = toy_probe_run(
+        "pebble_dense", out, "pebble_queries=4", "pebble_feedback=8", "pebble_segment=10"
+    )
     assert main(toy) == 0
     rows = probe_pebble.probe(out, pairs=32, episodes=3)
     assert [(r["variant"], r["seed"]) for r in rows] == [("pebble_dense", 0), ("pebble_dense", 1)]

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from toy import toy_probe_run
 
 from experiments import probe_reward
 from experiments.cli import main
@@ -53,16 +54,7 @@ def test_summarise_a_reward_that_is_the_progress():
 @pytest.mark.slow  # a diagnostic probe of #8, not the product's path: a training compile
 def test_probe_reads_a_toy_rflat_run(tmp_path):
     out = str(tmp_path / "run")
-    steps = 2 * 2 * 60  # two chunks of one training step of 2 envs x 60 steps
-    toy = [
-        "train", "--task", "maze", "--variant", "rflat", "--seeds", "0", "1",
-        "--total-steps", str(steps), "--eval-every", str(steps), "--checkpoint-every", str(steps),
-        "--eval-episodes", "1", "--num-envs", "2", "--set", "hidden=[16]",
-        "--set", "reward_hidden=[16]", "--set", "low_batch_size=16",
-        "--set", "updates_per_episode=1", "--set", "steps_per_chunk=1",
-        "--set", "env_overrides=[['layout','open'],['goal_radius_cells',3],['horizon',60]]",
-        "--out", out,
-    ]  # fmt: skip
+    toy = toy_probe_run("rflat", out)
     assert main(toy) == 0
     rows = probe_reward.probe(out, episodes=3)
     assert [(r["variant"], r["seed"]) for r in rows] == [("rflat", 0), ("rflat", 1)]

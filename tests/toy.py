@@ -40,3 +40,22 @@ def tiny(task: str, variant: str, chunks: int = 1, **changes) -> pj.TrainConfig:
     """A toy config of `task`/`variant` whose budget is `chunks` chunks of 60-step episodes."""
     cfg = pj.task_config(task, variant, **{**TINY, **changes})
     return cfg.with_overrides(total_env_steps=chunks * cfg.steps_per_chunk * cfg.num_envs * 60)
+
+
+def toy_probe_run(variant: str, out: str, *sets: str) -> list[str]:
+    """`piper-jax train` arguments for the probes' toy run: `variant` on the easy maze, seeds
+    0 and 1, two chunks of one training step of 2 envs x 60 steps, a checkpoint after each,
+    16-unit networks, and `--set` for each of `sets` on top."""
+    steps = str(2 * 2 * 60)
+    args = [
+        "train", "--task", "maze", "--variant", variant, "--seeds", "0", "1",
+        "--total-steps", steps, "--eval-every", steps, "--checkpoint-every", steps,
+        "--eval-episodes", "1", "--num-envs", "2", "--set", "hidden=[16]",
+        "--set", "reward_hidden=[16]", "--set", "low_batch_size=16",
+        "--set", "updates_per_episode=1", "--set", "steps_per_chunk=1",
+        "--set", "env_overrides=[['layout','open'],['goal_radius_cells',3],['horizon',60]]",
+        "--out", out,
+    ]  # fmt: skip
+    for s in sets:
+        args += ["--set", s]
+    return args

@@ -45,11 +45,18 @@ from piper_jax.buffers import BufferState
 from piper_jax.preferences import accuracy
 
 
-def _pearson(x: np.ndarray, y: np.ndarray) -> float:
+def pearson(x: np.ndarray, y: np.ndarray) -> float:
     """Pearson's r of two flat arrays; nan where either is constant."""
     x, y = x - x.mean(), y - y.mean()
     scale = np.sqrt((x * x).sum() * (y * y).sum())
     return float((x * y).sum() / scale) if scale > 0 else float("nan")
+
+
+def within_corr(x: np.ndarray, y: np.ndarray) -> float:
+    """The mean over rows of the Pearson correlation of `x[i]` with `y[i]`; rows where either
+    is constant are left out (nan if every row is)."""
+    r = np.array([pearson(a, b) for a, b in zip(x, y, strict=True)])
+    return float(np.nanmean(r)) if np.isfinite(r).any() else float("nan")
 
 
 def start_terms(
@@ -148,7 +155,6 @@ def probe(
         got = jax.device_get(member(mine(state), mine(normalizer), keys[j]))
         n = int(got["n"])
         learned, dense = np.asarray(got["learned"])[:n], np.asarray(got["dense"])[:n]
-        within = [_pearson(a, b) for a, b in zip(learned, dense, strict=True)]
         rows.append(
             {
                 "variant": variant,
@@ -162,8 +168,8 @@ def probe(
                 "fresh_pairs_agreement": float(got["fresh"]),
                 "labels_by_start": float(got["by_start"]),
                 "start_variance_share": float(got["start_share"]),
-                "step_reward_corr": _pearson(learned.ravel(), dense.ravel()),
-                "within_episode_corr": float(np.nanmean(within)),
+                "step_reward_corr": pearson(learned.ravel(), dense.ravel()),
+                "within_episode_corr": within_corr(learned, dense),
                 "learned_reward_mean": float(learned.mean()),
                 "learned_reward_std": float(learned.std()),
             }

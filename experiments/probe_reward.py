@@ -29,7 +29,7 @@ import numpy as np
 
 from experiments.errors import UsageError
 from experiments.evaluate_run import load_latest, probe_parser, write_rows
-from experiments.probe_pebble import _pearson, episode_slots
+from experiments.probe_pebble import episode_slots, pearson, within_corr
 from piper_jax import sac
 from piper_jax.reward_learning import make_reward_learner
 
@@ -38,13 +38,6 @@ def moved(ag: np.ndarray, tolerance: float) -> np.ndarray:
     """Per episode (`ag`: [episodes, T + 1, goal]): does the achieved goal ever get farther than
     `tolerance` from where it starts?"""
     return np.linalg.norm(ag - ag[:, :1], axis=-1).max(axis=1) > tolerance
-
-
-def within_corr(x: np.ndarray, y: np.ndarray) -> float:
-    """The mean over rows of the Pearson correlation of `x[i]` with `y[i]`; rows where either
-    is constant are left out (nan if every row is)."""
-    r = np.array([_pearson(a, b) for a, b in zip(x, y, strict=True)])
-    return float(np.nanmean(r)) if np.isfinite(r).any() else float("nan")
 
 
 def success_gap(reward: np.ndarray, success: np.ndarray) -> float:
@@ -64,7 +57,7 @@ def summarise(reward: np.ndarray, ag: np.ndarray, goal: np.ndarray, threshold: f
         "learned_reward_mean": float(reward.mean()),
         "learned_reward_std": float(reward.std()),
         "within_episode_std": float(reward.std(axis=1).mean()),
-        "distance_corr": _pearson(reward.ravel(), after.ravel()),
+        "distance_corr": pearson(reward.ravel(), after.ravel()),
         "moved_share": float(shifted.mean()),
         "moved_distance_corr": within_corr(reward[shifted], after[shifted]),
         "moved_progress_corr": within_corr(reward[shifted], progress[shifted]),
@@ -100,8 +93,9 @@ def probe(out: str, episodes: int, tolerance: float = 0.01, online: bool = False
         one = jax.tree.map(lambda x, j=j: x[j], state)
         reward, ag, goal, n = jax.device_get(member(one))
         n = int(n)
-        row = summarise(np.asarray(reward)[:n], np.asarray(ag)[:n], np.asarray(goal)[:n],
-                        threshold, tolerance)  # fmt: skip
+        row = summarise(
+            np.asarray(reward)[:n], np.asarray(ag)[:n], np.asarray(goal)[:n], threshold, tolerance
+        )
         rows.append(
             {
                 "variant": variant,

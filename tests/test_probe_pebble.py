@@ -48,9 +48,16 @@ def test_start_terms_known_answers():
 
 def test_pearson_known_answers():
     x = np.arange(5.0)
-    assert probe_pebble._pearson(x, 2 * x + 1) == pytest.approx(1.0)
-    assert probe_pebble._pearson(x, -x) == pytest.approx(-1.0)
-    assert np.isnan(probe_pebble._pearson(x, np.ones(5)))
+    assert probe_pebble.pearson(x, 2 * x + 1) == pytest.approx(1.0)
+    assert probe_pebble.pearson(x, -x) == pytest.approx(-1.0)
+    assert np.isnan(probe_pebble.pearson(x, np.ones(5)))
+
+
+def test_within_corr_leaves_constant_rows_out():
+    x = np.array([[1.0, 2.0, 3.0], [1.0, 1.0, 1.0], [3.0, 2.0, 1.0]])
+    y = np.array([[2.0, 4.0, 6.0], [1.0, 2.0, 3.0], [1.0, 2.0, 3.0]])
+    assert probe_pebble.within_corr(x, y) == pytest.approx(0.0)  # +1 and -1; the flat row out
+    assert np.isnan(probe_pebble.within_corr(x[1:2], y[1:2]))
 
 
 @pytest.mark.slow  # a diagnostic probe of #8, not the product's path: a training compile

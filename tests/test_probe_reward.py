@@ -21,13 +21,6 @@ def test_moved_counts_only_episodes_that_leave_their_start():
     np.testing.assert_array_equal(probe_reward.moved(ag, 0.1), [False, False])
 
 
-def test_within_corr_leaves_constant_rows_out():
-    x = np.array([[1.0, 2.0, 3.0], [1.0, 1.0, 1.0], [3.0, 2.0, 1.0]])
-    y = np.array([[2.0, 4.0, 6.0], [1.0, 2.0, 3.0], [1.0, 2.0, 3.0]])
-    assert probe_reward.within_corr(x, y) == pytest.approx(0.0)  # +1 and -1; the flat row out
-    assert np.isnan(probe_reward.within_corr(x[1:2], y[1:2]))
-
-
 def test_success_gap_known_answers():
     reward = np.array([[0.9, 0.1, 0.1]])
     assert probe_reward.success_gap(reward, np.array([[True, False, False]])) == pytest.approx(0.8)
